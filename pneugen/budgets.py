@@ -22,14 +22,30 @@ CODEGEN_CEILING = {
 SIL_SPEEDUP_MIN = 1000.0      # C rig loop, 200 s chirp at 1 kHz, times faster than real time
 GENERATE_SECONDS_MAX = 20.0   # pneugen generate from a clean checkout
 
-# firmware (STM32F405/F407, 168 MHz)
+# the transient law (control/transient.py) adds an observer and a predictive decision: its
+# code-size ceilings (regression limits; the paper law's 2 KiB target does not apply to it)
+CODEGEN_CEILING_TRANSIENT = {"code_bytes": 32768, "ram_bytes": 4096}
+
+# firmware (STM32F405/F407, 168 MHz); instructions per loop iteration per [controller] law
 FIRMWARE = {
     "flash_bytes": 32 * 1024,
     "ram_bytes": 8 * 1024,          # .data + .bss + stack
     "instructions_per_step": {"harmonic": 1500, "chirp": 6000},
+    "instructions_per_step_transient": {"harmonic": 5000, "chirp": 5000},
     "cpu_clock_hz": 168e6,
     "pil_samples_per_second": 5000.0,
 }
+
+
+def instruction_budget(law: str) -> dict:
+    """{estimator kind: instructions per loop iteration} for a [controller] law."""
+    return FIRMWARE["instructions_per_step_transient" if law == "transient"
+                    else "instructions_per_step"]
+
+
+# the transient law's closed-loop targets (issue 7: estimator-driven, 10 ms valves, no damping)
+LAWS = {"fig9_rms_over_A": 0.70, "fig9_peak_over_A": 3.0, "fig8_segments_mm": (3.6, 0.5, 3.6),
+        "switches_per_second": 5.0, "damped_peak_loss": 0.10}
 
 
 def verdict(what: str, value: float, limit: float, at_least: bool = False) -> str:

@@ -228,6 +228,15 @@ def cmd_bench_codegen(args) -> int:
     return 0
 
 
+def cmd_bench_laws(args) -> int:
+    from .bench.laws import run
+
+    res = run(_load(args), Path(args.out), sweep=not args.no_sweep)
+    print(res["text"])
+    print(f"wrote {Path(args.out) / 'laws.md'}")
+    return 0
+
+
 def cmd_bench_longrun(args) -> int:
     from .bench.longrun import format_result, run
 
@@ -436,6 +445,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default=str(ROOT / "build" / "bench"), metavar="DIR")
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(run=cmd_bench_codegen)
+    b = bsub.add_parser("laws", help="valve laws vs passive pipes and C_r,opt; valve-delay sweep")
+    _model_arg(b)
+    b.add_argument("--out", default=str(ROOT / "build" / "bench"), metavar="DIR")
+    b.add_argument("--no-sweep", action="store_true", help="skip the valve-delay sweep")
+    b.set_defaults(run=cmd_bench_laws)
     b = bsub.add_parser("longrun", help="hours of mixed signal through the float and double C")
     _model_arg(b)
     b.add_argument("--hours", type=float, default=24.0)

@@ -178,6 +178,20 @@ def _build(cls: type, table: dict, where: str, ctx: _Ctx) -> Any:
     return obj
 
 
+def check_fields(obj: Any) -> str | None:
+    """The first rule an existing dataclass instance breaks ("name = value: why"), or None."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        for rule in f.metadata.get("rules", ()):
+            if value is None:
+                break
+            msg = rule(value)
+            if msg:
+                return f"{f.name} = {_fmt(value)}: {msg}"
+    check = getattr(obj, "check", None)
+    return check() if check is not None else None
+
+
 def _key(where: str, key: str) -> str:
     """'' + 'rig' -> '[rig]'; '[rig]' + 'height' -> '[rig] height'; deeper keys join with '.'."""
     if not where:

@@ -212,7 +212,7 @@ def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
     from pneugen.identify.mass import startup_rig
 
     # the C starts up from the quantised static reading (as the firmware does): so does Python
-    py = run_closed(rig, ex, sc.file.loop.measured, False, startup_rig(rig))
+    py = run_closed(rig, ex, sc.file.loop.measured, False, startup_rig(rig), design_rig=rig)
     dt = 1.0 / rig.estimator.sample_rate
     for real in ("double", "float"):
         c = libs[real].loop(ex, sc.file.loop.measured)

@@ -3,7 +3,7 @@ measured step image against the budgets (targets that are met, ceilings for thos
 
 import pytest
 
-from pneugen.budgets import CODEGEN, CODEGEN_CEILING, verdict
+from pneugen.budgets import CODEGEN, CODEGEN_CEILING, CODEGEN_CEILING_TRANSIENT, verdict
 from pneugen.codegen.cost import (FORBIDDEN, callgrind_calls, cost_report, parse_map,
                                   stack_depth)
 from pneugen.errors import PneugenError
@@ -114,7 +114,8 @@ def test_step_image_is_clean_and_within_ceilings(harmonic_cost):
     assert rep["forbidden_symbols"] == []
     assert rep["stack_unknown_frames"] == []
     assert s["m4_stack_path"][0] == "pneugen_step" and s["m4_stack_bytes"] > 0
-    lim = CODEGEN_CEILING["harmonic"]
+    # the committed sources carry the model file's law (transient): its own ceilings
+    lim = CODEGEN_CEILING_TRANSIENT
     assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= lim["code_bytes"]
     assert s["m4_ram_with_stack_bytes"] <= lim["ram_bytes"]
     names = {r["function"] for r in rep["functions"]}
@@ -141,12 +142,21 @@ def test_callgrind_counts_are_consistent(harmonic_cost):
 
 
 def test_chirp_step_meets_its_budget(tmp_path):
-    rep = cost_report(load_rig(MODEL).with_estimator(kind="chirp"), None, timing=False,
-                      callgrind_samples=2000)
+    # the code-size budgets of the code-generation issue are the paper law's
+    rig = load_rig(MODEL).with_estimator(kind="chirp").with_controller(law="paper")
+    rep = cost_report(rig, None, timing=False, callgrind_samples=2000)
     s, b = rep["step"], CODEGEN["chirp"]
     assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= b["code_bytes"]
     assert s["m4_ram_with_stack_bytes"] <= b["ram_bytes"]
     assert rep["forbidden_symbols"] == []
+
+
+def test_paper_law_harmonic_step_stays_within_its_ceilings():
+    rig = load_rig(MODEL).with_controller(law="paper")
+    rep = cost_report(rig, None, timing=False, callgrind_samples=1000)
+    s, lim = rep["step"], CODEGEN_CEILING["harmonic"]
+    assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= lim["code_bytes"]
+    assert s["m4_ram_with_stack_bytes"] <= lim["ram_bytes"]
 
 
 def test_bench_cli_rejects_bad_options():

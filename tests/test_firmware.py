@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pneugen.budgets import FIRMWARE
+from pneugen.budgets import FIRMWARE, instruction_budget
 from pneugen.codegen.cost import FORBIDDEN
 from pneugen.errors import ModelFileError, PneugenError, ToolMissingError
 from pneugen.firmware import flash as FL
@@ -98,7 +98,7 @@ def test_pil_sil_python_same_valves_fig8_short(rig, images):
     assert v["pil_sil_f_hat_bit_identical"], v
     assert v["sil_python_same_pipe_every_sample"], v
     assert v["switch_times"]["pil"] == v["switch_times"]["python"] and v["switch_times"]["pil"]
-    assert v["instructions_per_step"]["max"] <= FIRMWARE["instructions_per_step"]["harmonic"]
+    assert v["instructions_per_step"]["max"] <= instruction_budget(rig.file.controller.law)["harmonic"]
 
 
 @pytest.mark.slow

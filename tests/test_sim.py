@@ -189,12 +189,16 @@ def test_adaptive_loop_follows_the_oracle_on_a_step(tmp_path, rig):
                 '[[excitation.segment]]\nduration = 4.0\namplitude = 2e-3\nfrequency = 1.8\n'
                 '[[excitation.segment]]\nduration = 4.0\namplitude = 1e-3\nfrequency = 5.0\n'
                 '[loop]\nmeasured = "excitation"\n')
-    run = run_scenario(rig, sc, ["adaptive", "oracle"], progress=False)
-    a, o = run.results["adaptive"], run.results["oracle"]
-    assert o.switch_times() == [4.0]
-    assert len(a.switch_times()) == 1 and abs(a.switch_times()[0] - 4.0) < 0.3
-    ra, ro = (run.summary()["modes"][m]["rms_x"] for m in ("adaptive", "oracle"))
+    run = run_scenario(rig, sc, ["adaptive:paper", "oracle:paper", "adaptive:transient"],
+                       progress=False)
+    a, o = run.results["adaptive:paper"], run.results["oracle:paper"]
+    delay = rig.file.controller.valve_delay  # the valves act this much after the command
+    assert o.switch_times() == [pytest.approx(4.0 + delay, abs=1e-9)]
+    assert len(a.switch_times()) == 1 and abs(a.switch_times()[0] - 4.0 - delay) < 0.3
+    ra, ro, rt = (run.summary()["modes"][m]["rms_x"]
+                  for m in ("adaptive:paper", "oracle:paper", "adaptive:transient"))
     assert ra <= 1.15 * ro  # (the 1.05 target is for the paper's cases: the benchmark report)
+    assert rt < ra  # the transient law damps the switch's ringing
 
 
 def test_loop_stops_when_the_height_leaves_the_valid_range(tmp_path, rig):

@@ -15,10 +15,13 @@
                     pneugen_est_output_SZ_ARG, pneugen_controller_step_SZ_ARG)
 #define SZ_RES MAX4(pneugen_est_input_SZ_RES, pneugen_est_evaluate_SZ_RES, \
                     pneugen_est_output_SZ_RES, pneugen_controller_step_SZ_RES)
-#define SZ_IW (MAX4(pneugen_est_input_SZ_IW, pneugen_est_evaluate_SZ_IW, \
-                    pneugen_est_output_SZ_IW, pneugen_init_reading_SZ_IW) + 1)
-#define SZ_W (MAX4(pneugen_est_input_SZ_W, pneugen_est_evaluate_SZ_W, \
-                   pneugen_est_output_SZ_W, pneugen_init_reading_SZ_W) + 1)
+#define MAX2(a, b) ((a) > (b) ? (a) : (b))
+#define SZ_IW (MAX2(MAX4(pneugen_est_input_SZ_IW, pneugen_est_evaluate_SZ_IW, \
+                         pneugen_est_output_SZ_IW, pneugen_init_reading_SZ_IW), \
+                    pneugen_controller_step_SZ_IW) + 1)
+#define SZ_W (MAX2(MAX4(pneugen_est_input_SZ_W, pneugen_est_evaluate_SZ_W, \
+                        pneugen_est_output_SZ_W, pneugen_init_reading_SZ_W), \
+                   pneugen_controller_step_SZ_W) + 1)
 
 /* state. The generated functions never write over their inputs, so every state vector has two
  * buffers and a selector: a piece reads the current one and writes the other, then the selector
@@ -31,6 +34,7 @@ static int pos0;                        /* storage index of the chain in positio
 static casadi_real ctl_buf[2][PNEUGEN_CTL_STATE_SIZE];
 static unsigned char ctl_sel;
 static casadi_real mod2[PNEUGEN_MOD2_SIZE];
+static casadi_real ref[2]; /* (LVDT displacement, gauge pressure) of the start-up reading */
 static int initialised;
 
 #define CHAIN(k) chain_buf[chain_sel[k]][k]
@@ -62,6 +66,8 @@ void pneugen_reset(void) {
   ctl_sel = 0;
   copy(CTL, pneugen_ctl_state_init, PNEUGEN_CTL_STATE_SIZE);
   copy(mod2, pneugen_mod2_nominal, PNEUGEN_MOD2_SIZE);
+  ref[0] = (casadi_real)0;
+  ref[1] = PNEUGEN_P_GAUGE_NOMINAL;
   pos0 = 0;
   initialised = 0;
 }
@@ -85,7 +91,11 @@ int pneugen_init(casadi_real p_gauge, casadi_real z, pneugen_init_t *info) {
   res[5] = m2;
   pneugen_init_reading(arg, res, iw, w, 0);
   initialised = valid > (casadi_real)0.5;
-  if (initialised) copy(mod2, m2, PNEUGEN_MOD2_SIZE);
+  if (initialised) {
+    copy(mod2, m2, PNEUGEN_MOD2_SIZE);
+    ref[0] = z - PNEUGEN_HEIGHT_NOMINAL;
+    ref[1] = p_gauge;
+  }
   if (info) {
     info->mass = M;
     info->omega_tr = wtr;
@@ -116,8 +126,11 @@ int pneugen_init_counts(int32_t pressure_sum, int32_t lvdt_sum, int32_t n, pneug
   return pneugen_init(p, PNEUGEN_HEIGHT_NOMINAL + x, info);
 }
 
-int pneugen_step(casadi_real sample, pneugen_out_t *out) {
+int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out) {
   casadi_real yv, good, w0, f0, L0, f_hat, valid, quality, pipe;
+#if PNEUGEN_LAW_TRANSIENT
+  casadi_real ready, diag[3];
+#endif
   casadi_real ws[K], wfs[K], wqs[K];
 #if PNEUGEN_EST_CHIRP
   casadi_real phi2;
@@ -181,15 +194,30 @@ int pneugen_step(casadi_real sample, pneugen_out_t *out) {
   pneugen_est_output(arg, res, iw, w, 0);
   glob_sel ^= 1;
   pos0 = (pos0 + 1) % K; /* rotate: the next chain moves to position 0 */
-  /* 5. controller: the pipe with the lowest |X/Y| at f_hat (held until initialised) */
+  /* 5. controller (held until initialised). Paper law: the pipe with the lowest |X/Y| at
+   * f_hat. Transient law: observer + valve moves around that choice (control/transient.py). */
   {
     casadi_real gate = initialised ? valid : (casadi_real)0;
     arg[0] = CTL;
     arg[1] = &f_hat;
     arg[2] = &gate;
+#if PNEUGEN_LAW_TRANSIENT
+    ready = initialised ? (casadi_real)1 : (casadi_real)0;
+    arg[3] = &lvdt;
+    arg[4] = &p_gauge;
+    arg[5] = ref;
+    arg[6] = mod2;
+    arg[7] = &ready;
+    res[0] = CTL_NEXT;
+    res[1] = &pipe;
+    res[2] = diag;
+#else
+    (void)lvdt;
+    (void)p_gauge;
     arg[3] = mod2;
     res[0] = CTL_NEXT;
     res[1] = &pipe;
+#endif
     pneugen_controller_step(arg, res, iw, w, 0);
     ctl_sel ^= 1;
   }
@@ -198,7 +226,13 @@ int pneugen_step(casadi_real sample, pneugen_out_t *out) {
     out->quality = quality;
     out->valid = valid > (casadi_real)0.5;
     out->pipe = (int)(pipe + (casadi_real)0.5);
-    out->valves = 1u << out->pipe;
+    if (out->pipe < 0 || out->pipe >= PNEUGEN_N_CONFIGS) out->pipe = PNEUGEN_SAFE_CONFIG;
+    out->valves = pneugen_config_valves[out->pipe];
+#if PNEUGEN_LAW_TRANSIENT
+    out->healthy = diag[0] > (casadi_real)0.5;
+#else
+    out->healthy = 1;
+#endif
     out->initialised = initialised;
     out->sample_good = good > (casadi_real)0.5;
   }

@@ -22,8 +22,10 @@ typedef struct {
   casadi_real f_hat;    /* estimated excitation frequency, Hz (held while invalid) */
   casadi_real quality;  /* 0..1: consistency of the usable windows with the signal model */
   int valid;            /* 1: the estimate is trusted */
-  int pipe;             /* the pipe to open (index in the model file's order) */
+  int pipe;             /* the configuration: paper law, the pipe to open (model file's order);
+                           transient law, the pipes then PNEUGEN_N_PIPES = all shut */
   unsigned valves;      /* bit k set: the valve of pipe k is open */
+  int healthy;          /* transient law: 1 = the observer is trusted (0: the paper law acts) */
   int initialised;      /* 1: the coefficients come from a plausible static reading */
   int sample_good;      /* 0: the sample was NaN/inf/absurd or the sensor is stuck */
 } pneugen_out_t;
@@ -50,8 +52,11 @@ int pneugen_init_counts(int32_t pressure_sum, int32_t lvdt_sum, int32_t n, pneug
 casadi_real pneugen_lvdt_from_counts(int32_t counts);     /* m, displacement */
 casadi_real pneugen_pressure_from_counts(int32_t counts); /* Pa, gauge */
 
-/* One sample of the measured channel (m). Always returns 0; never writes NaN. */
-int pneugen_step(casadi_real sample, pneugen_out_t *out);
+/* One sample: `sample` is the estimator's measured channel (m: the LVDT's displacement on the
+ * rig), `lvdt` the LVDT's displacement (m) and `p_gauge` the spring's gauge pressure (Pa), read
+ * by the transient law's observer (the paper law ignores them). NaN marks a failed reading.
+ * Always returns 0; never writes NaN. */
+int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out);
 
 /* Back to the power-on state (not initialised, safe pipe). */
 void pneugen_reset(void);

@@ -142,6 +142,7 @@ int hal_wait_sample(void) {
 
 int32_t hal_read_lvdt(void) { return cur.lvdt; }
 int32_t hal_read_pressure(void) { return cur.pressure; }
+int32_t hal_read_measured(void) { return cur.measured; }
 void hal_set_valves(uint32_t mask) { valves = mask; }
 uint32_t hal_counter(void) { return TIM2_CNT; }
 

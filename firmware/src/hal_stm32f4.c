@@ -189,15 +189,20 @@ static uint32_t adc(uint32_t ch) {
   return ADC1_DR & 0xFFFu;
 }
 
+static int32_t last_lvdt;
+
 int32_t hal_read_lvdt(void) {
 #if PNEUGEN_LVDT_BITS > 12
   uint32_t k, sum = 0;
   for (k = 0; k < (1u << (2 * (PNEUGEN_LVDT_BITS - 12))); ++k) sum += adc(LVDT_CH);
-  return (int32_t)(sum >> (PNEUGEN_LVDT_BITS - 12));
+  last_lvdt = (int32_t)(sum >> (PNEUGEN_LVDT_BITS - 12));
 #else
-  return (int32_t)(adc(LVDT_CH) >> (12 - PNEUGEN_LVDT_BITS));
+  last_lvdt = (int32_t)(adc(LVDT_CH) >> (12 - PNEUGEN_LVDT_BITS));
 #endif
+  return last_lvdt;
 }
+
+int32_t hal_read_measured(void) { return last_lvdt; }
 
 int32_t hal_read_pressure(void) {
   return (int32_t)(adc(PRESSURE_CH) >> (12 - PNEUGEN_PRESSURE_BITS));

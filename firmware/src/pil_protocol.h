@@ -1,6 +1,6 @@
 /* pneugen PIL protocol (hal_pil.c <-> pneugen/firmware/pil.py), little-endian, fixed frames.
  *
- * host -> firmware, one per sample:  pil_sample_t (16 bytes)
+ * host -> firmware, one per sample:  pil_sample_t (20 bytes)
  * firmware -> host: a 4-byte type word, then
  *   PIL_HELLO:    pil_hello_t after boot (before the first sample is read)
  *   PIL_REPORT:   hal_report_t (28 bytes), one per sample
@@ -11,7 +11,7 @@
 
 #include <stdint.h>
 
-#define PIL_VERSION 1u
+#define PIL_VERSION 2u
 #define PIL_HELLO 0x4C454850u    /* "PHEL" */
 #define PIL_REPORT 0x50455250u   /* "PREP" */
 #define PIL_WATCHDOG 0x474457u   /* "WDG" */
@@ -28,6 +28,7 @@ typedef struct {
   int32_t lvdt;      /* LVDT ADC counts */
   int32_t pressure;  /* pressure ADC counts */
   uint32_t flags;
+  int32_t measured;  /* the estimator's channel, LVDT counts (= lvdt on the rig) */
 } pil_sample_t;
 
 typedef struct {

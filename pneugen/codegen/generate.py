@@ -31,6 +31,7 @@ import numpy as np
 
 from .. import __version__
 from ..control.switching import SwitchingController
+from ..control.transient import TransientLaw
 from ..errors import ModelFileError, PneugenError
 from ..estimators.windowed import WindowedEstimator
 from ..identify.mass import mod2_layout, static_reading_function
@@ -102,14 +103,31 @@ def validate(rig: Rig) -> None:
         raise ModelFileError(f"{rig.source}: omega_tr is not finite")
 
 
+def controller_function(rig: Rig, prefix: str = "pneugen_") -> ca.Function:
+    """The valve law's step of the rig file's [controller] law."""
+    fs = rig.estimator.sample_rate
+    if rig.file.controller.law == "transient":
+        return TransientLaw(rig, sample_rate=fs).step_function(f"{prefix}controller_step")
+    return SwitchingController(rig, sample_rate=fs).step_function(f"{prefix}controller_step",
+                                                                  runtime_coefficients=True)
+
+
+def controller_layout(rig: Rig) -> tuple[list[float], list[int], int]:
+    """(initial law state, valve mask per configuration, safe configuration)."""
+    fs = rig.estimator.sample_rate
+    if rig.file.controller.law == "transient":
+        tl = TransientLaw(rig, sample_rate=fs)
+        return tl.initial_state(), [c.valves for c in tl.d.configs], tl.paper.safe
+    ctl = SwitchingController(rig, sample_rate=fs)
+    return ctl.initial_state(), [1 << k for k in range(len(rig.pipes))], ctl.safe
+
+
 def functions(rig: Rig, prefix: str = "pneugen_") -> dict[str, list[ca.Function]]:
     """The CasADi functions per output file stem."""
     est = WindowedEstimator(rig.estimator)
-    ctl = SwitchingController(rig, sample_rate=rig.estimator.sample_rate)
     return {
         f"{prefix}estimator": list(est.piece_functions(prefix).values()),
-        f"{prefix}controller": [ctl.step_function(f"{prefix}controller_step",
-                                                  runtime_coefficients=True)],
+        f"{prefix}controller": [controller_function(rig, prefix)],
         f"{prefix}init": [static_reading_function(rig, f"{prefix}init_reading")],
     }
 
@@ -136,6 +154,8 @@ def _array(name: str, values, real: str, dims: str = "") -> str:
 def model_header(rig: Rig, real: str, gen_hash: str, prefix: str = "pneugen_") -> str:
     est = WindowedEstimator(rig.estimator)
     ctl = SwitchingController(rig, sample_rate=rig.estimator.sample_rate)
+    ctl_init, ctl_valves, ctl_safe = controller_layout(rig)
+    cc = rig.file.controller
     lay = est.layout
     f = formulas(rig)
     chains, glob = lay.split(est.initial_state())
@@ -169,10 +189,15 @@ def model_header(rig: Rig, real: str, gen_hash: str, prefix: str = "pneugen_") -
         lines.append(f"#define {P}EST_{fld.upper()}_INDEX {lay.chain_fields.index(fld)}")
     lines += ["/* chain fields: " + ", ".join(lay.chain_fields) + " */",
               "/* global fields: " + ", ".join(lay.global_fields) + " */", "",
-              "/* controller ([controller]) and pipes */",
+              "/* controller ([controller]) and pipes; a configuration is a valve state: the",
+              "   paper law's are the pipes, the transient law's the pipes then all shut */",
               f"#define {P}N_PIPES {len(rig.pipes)}",
               f"#define {P}SAFE_PIPE {ctl.safe}",
-              f"#define {P}CTL_STATE_SIZE 2",
+              f"#define {P}LAW_TRANSIENT {1 if cc.law == 'transient' else 0}",
+              f"#define {P}N_CONFIGS {len(ctl_valves)}",
+              f"#define {P}SAFE_CONFIG {ctl_safe}",
+              f"#define {P}VALVE_DELAY_SAMPLES {int(round(cc.valve_delay * fs))}",
+              f"#define {P}CTL_STATE_SIZE {len(ctl_init)}",
               f"#define {P}MOD2_SIZE {len(mod2_layout(rig))}",
               "/* mod2 layout: " + ", ".join(mod2_layout(rig)) + " */", "",
               "/* sensors ([sensors]): ADC counts -> SI; the LVDT reads the sprung mass's",
@@ -200,8 +225,9 @@ def model_header(rig: Rig, real: str, gen_hash: str, prefix: str = "pneugen_") -
                      real, f"[{P}EST_CHAINS][{P}EST_CHAIN_SIZE]"),
               _array(f"{prefix}est_glob_init", [glob[k] for k in lay.global_fields], real,
                      f"[{P}EST_GLOB_SIZE]"),
-              _array(f"{prefix}ctl_state_init", ctl.initial_state(), real,
-                     f"[{P}CTL_STATE_SIZE]"),
+              _array(f"{prefix}ctl_state_init", ctl_init, real, f"[{P}CTL_STATE_SIZE]"),
+              f"static const unsigned {prefix}config_valves[{P}N_CONFIGS] = {{"
+              + ", ".join(f"{v}u" for v in ctl_valves) + "};",
               _array(f"{prefix}mod2_nominal", ctl.coefficient_vector(), real, f"[{P}MOD2_SIZE]"),
               _array(f"{prefix}pipe_restriction", [p.restriction for p in rig.pipes], real,
                      f"[{P}N_PIPES]"),

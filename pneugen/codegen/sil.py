@@ -43,7 +43,8 @@ class CController:
         L.pneugen_sil_init.argtypes = [C.c_double, C.c_double, C.POINTER(C.c_double),
                                        C.POINTER(C.c_double)]
         L.pneugen_sil_loop.argtypes = [C.c_int, _D, _D, _D, _D, C.c_int, C.c_double, C.c_int,
-                                       C.c_int, _D, C.c_double, _D, _D, _D, _I, _I, _D]
+                                       C.c_double, C.c_double, C.c_int, C.c_int, _D,
+                                       C.c_double, _D, C.c_int, _I, _D, _D, _I, _I, _D]
         L.pneugen_sil_init_counts.argtypes = [C.c_int, C.c_int, C.c_int, C.POINTER(C.c_double),
                                               C.POINTER(C.c_double)]
         L.pneugen_model_sha256.restype = C.c_char_p
@@ -86,34 +87,39 @@ class CController:
     def loop(self, ex, measured: str = "response"):
         """The closed rig loop in C (estimator + controller in this library's precision, plant
         in double) over an `ExcitationSeries`; returns a `sim.loop.LoopResult`."""
-        from ..control.switching import SwitchingController
-        from ..sim.loop import LoopResult, truncate_at_height_limit
-        from ..sim.plant import assumption_monitor, equilibrium
-
+        from ..codegen.generate import controller_layout
         from ..identify.mass import startup_counts
+        from ..sim.loop import LoopResult, truncate_at_height_limit
+        from ..sim.plant import equilibrium
 
         rig = self.rig
         self.reset()
         self.init_counts(*startup_counts(rig))
-        ctl = SwitchingController(rig, sample_rate=rig.estimator.sample_rate)
+        _, valves, safe = controller_layout(rig)
+        cc = rig.file.controller
+        fs = rig.estimator.sample_rate
         n = len(ex.t)
         xi = equilibrium(rig).copy()
         y = np.ascontiguousarray(np.append(ex.y, ex.y[-1]))
         yd = np.ascontiguousarray(np.append(ex.yd, ex.yd[-1]))
         noise = np.ascontiguousarray(ex.noise, float)
         Cp = np.array([p.restriction for p in rig.pipes])
-        opening = np.zeros(len(rig.pipes))
-        opening[ctl.safe] = 1.0
-        vt = ctl.cfg.valve_time
-        rate = 1.0 if vt <= 0 else min(1.0, 1.0 / (rig.estimator.sample_rate * vt))
+        opening = np.array([1.0 if valves[safe] & (1 << j) else 0.0
+                            for j in range(len(rig.pipes))])
+        delay = int(round(cc.valve_delay * fs))
+        line = np.full(max(delay, 1), safe, np.int32)
+        vt = cc.valve_time
+        rate = 1.0 if vt <= 0 else min(1.0, 1.0 / (fs * vt))
         x, f = np.empty(n), np.empty(n)
         v, p = np.empty(n, np.int32), np.empty(n, np.int32)
         Cr = np.empty(n)
         s = rig.file.sensors
         t0 = time.perf_counter()
         self.lib.pneugen_sil_loop(n, xi, y, yd, noise, int(measured == "response"),
-                                  float(s.lvdt_range), int(s.lvdt_bits), len(rig.pipes), Cp,
-                                  float(rate), opening, x, f, v, p, Cr)
+                                  float(s.lvdt_range), int(s.lvdt_bits),
+                                  float(rig.file.rig.atmospheric_pressure),
+                                  float(s.pressure_range), int(s.pressure_bits), len(rig.pipes),
+                                  Cp, float(rate), opening, delay, line, x, f, v, p, Cr)
         secs = time.perf_counter() - t0
         r = LoopResult(mode=f"adaptive (C, {self.real})", t=ex.t, y=ex.y, x=x,
                        pressures=np.full((n, 2), math.nan), C_r=Cr, pipe=p.astype(int), f_hat=f,

@@ -1,17 +1,61 @@
-"""The `[controller]` table of a model file: the pipe-switching controller's parameters."""
+"""The `[controller]` table of a model file: the valve law's parameters.
+
+Two laws (`law`): "paper" (Sec. 2.2: the pipe with the lowest |X/Y| at the estimated frequency,
+`control.switching`) and "transient" (`control.transient`: the same steady-state choice, plus
+valve moves that damp the free oscillation a switch leaves behind). The valve model (delay,
+travel) belongs to the hardware and is used by both the simulation and the transient law.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..schema import in_range, nonnegative, param
+from ..schema import in_range, nonnegative, one_of, param, positive
+
+LAWS = ("paper", "transient")
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
+    law: str = param("", one_of(*LAWS), default="transient",
+                     doc="valve law: 'paper' (Sec. 2.2) or 'transient' (control/transient.py)")
     hysteresis: float = param("", in_range(0.0, 0.5), default=0.03,
                               doc="relative frequency margin around a decision boundary")
-    min_dwell: float = param("s", nonnegative, default=0.5, doc="shortest time between switches")
+    min_dwell: float = param("s", nonnegative, default=0.5,
+                             doc="paper law: shortest time between switches")
     safe_pipe: str = param("", default="", doc="pipe at start-up ('' = lowest resonance peak)")
     valve_time: float = param("s", nonnegative, default=0.0,
                               doc="valve travel: C_r ramps linearly over this time (0 = instant)")
+    valve_delay: float = param("s", in_range(0.0, 0.1), default=0.010,
+                               doc="valve response delay: a command acts this much later")
+    allow_closed: bool = param("", default=True,
+                               doc="the valves can all be shut (C_r = 0), a third configuration")
+    # the transient law
+    target_hysteresis: float = param("", in_range(0.0, 0.5), default=0.01,
+                                     doc="transient law: hysteresis of its target (the paper's "
+                                         "choice); the law itself handles chatter")
+    horizon: float = param("s", in_range(0.002, 1.0), default=0.05,
+                           doc="transient law: prediction horizon after the valve delay")
+    band: float = param("", in_range(0.0, 0.9), default=0.05,
+                        doc="transient law: a move must cut the predicted free energy this much")
+    free_threshold: float = param("", in_range(0.0, 1.0), default=0.01,
+                                  doc="transient law: free energy below this fraction of the "
+                                      "forced response's is left to the target configuration")
+    min_gap: float = param("s", nonnegative, default=0.02,
+                           doc="transient law: shortest time between two valve moves")
+    max_switch_rate: float = param("1/s", positive, default=4.0,
+                                   doc="transient law: long-run average valve moves per second")
+    switch_burst: float = param("", in_range(2.0, 100.0), default=20.0,
+                                doc="transient law: moves allowed in a burst (token bucket)")
+    observer_model_noise: float = param("", positive, default=1.0e-4,
+                                        doc="observer: plant process noise, scaled units^2/s")
+    observer_excitation_noise: float = param("", positive, default=1.0e-2,
+                                             doc="observer: excitation phasor drift, mm^2/s")
+    observer_nis_limit: float = param("", positive, default=30.0,
+                                      doc="observer: filtered normalised innovation above this "
+                                          "= diverged (fall back to the paper law)")
+    observer_nis_time: float = param("s", positive, default=0.1,
+                                     doc="observer: memory of the innovation filter")
+    observer_recover_time: float = param("s", nonnegative, default=0.2,
+                                         doc="observer: healthy this long before the transient "
+                                             "law takes over again")

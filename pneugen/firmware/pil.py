@@ -36,7 +36,7 @@ PIL_HELLO, PIL_REPORT, PIL_WATCHDOG, PIL_FATAL = 0x4C454850, 0x50455250, 0x47445
 STOP, HANG, TIGHT_DEADLINE, CPU_FAULT = 1, 2, 4, 8
 HELLO = struct.Struct("<9I64s64s")
 REPORT = struct.Struct("<IffBBBBIII")
-SAMPLE = struct.Struct("<IiiI")
+SAMPLE = struct.Struct("<IiiIi")
 BOOT_TIMEOUT = 30.0
 SPIN = 0.002
 STEP_TIMEOUT = 10.0
@@ -188,11 +188,13 @@ class PilSession:
         self._seq = 0  # the firmware's iteration counter starts again with every boot
         return h
 
-    def step(self, lvdt: int, pressure: int = 0, flags: int = 0) -> Report:
-        """One sample in, one report out (a watchdog report if the firmware reset instead)."""
+    def step(self, lvdt: int, pressure: int = 0, flags: int = 0,
+             measured: int | None = None) -> Report:
+        """One sample in, one report out (a watchdog report if the firmware reset instead).
+        measured: the estimator's channel in LVDT counts (default: the LVDT, as on the rig)."""
         try:
             os.write(self.fd_out, SAMPLE.pack(self.samples & 0xFFFFFFFF, int(lvdt), int(pressure),
-                                              flags))
+                                              flags, int(lvdt if measured is None else measured)))
         except BrokenPipeError:
             self._alive("mid-run")
             raise PilError(f"the firmware closed its input after {self.samples} samples") from None
@@ -222,7 +224,7 @@ class PilSession:
         try:
             if self.proc is not None and self.proc.poll() is None and self.fd_out >= 0:
                 try:
-                    os.write(self.fd_out, SAMPLE.pack(0, 0, 0, STOP))
+                    os.write(self.fd_out, SAMPLE.pack(0, 0, 0, STOP, 0))
                     self.proc.wait(timeout=5)
                 except (OSError, subprocess.TimeoutExpired):
                     pass
@@ -280,23 +282,29 @@ def run_pil(rig: Rig, ex, measured: str, elf: Path, static_reading=None,
     toward the commanded pipe -> one step of the Python plant (`sim.plant`).
     static_reading: (pressure counts, LVDT counts) of the start-up frames (default: the rig at
     rest at its operating point). flags_at: {sample index: PIL flags} (tests)."""
-    from ..control.switching import SwitchingController
+    from ..codegen.generate import controller_layout
     from ..identify.mass import startup_counts
     from ..sim.loop import LoopResult, truncate_at_height_limit
     from ..sim.plant import equilibrium, plant
 
     s = rig.file.sensors
     fs = rig.estimator.sample_rate
-    ctl = SwitchingController(rig, sample_rate=fs)
+    _, valves_of, safe = controller_layout(rig)
+    cc = rig.file.controller
     n = len(ex.t)
     y = np.append(ex.y, ex.y[-1]).tolist()
     yd = np.append(ex.yd, ex.yd[-1]).tolist()
     noise = np.asarray(ex.noise, float).tolist()
     Cp = [p.restriction for p in rig.pipes]
     npipe = len(Cp)
-    opening = [0.0] * npipe
-    opening[ctl.safe] = 1.0
-    vt = ctl.cfg.valve_time
+    opening = [1.0 if valves_of[safe] & (1 << j) else 0.0 for j in range(npipe)]
+    # the valves act `valve_delay` after the firmware drives them (the SIL loop's delay line)
+    delay = int(round(cc.valve_delay * fs))
+    line = [(valves_of[safe], safe)] * delay
+    p_lsb = s.pressure_range / 2**s.pressure_bits
+    p_top = 2**s.pressure_bits - 1
+    p_atm = rig.file.rig.atmospheric_pressure
+    vt = cc.valve_time
     rate = 1.0 if vt <= 0 else min(1.0, 1.0 / (fs * vt))
     # the ADC as `sim.sensors.lvdt_counts`, in scalar arithmetic (the same double operations)
     lsb = 2 * s.lvdt_range / 2**s.lvdt_bits
@@ -330,19 +338,32 @@ def run_pil(rig: Rig, ex, measured: str, elf: Path, static_reading=None,
             if not z_lo <= zk <= z_hi:  # the plant left its valid range: stop as the SIL loop
                 x[k], m = float(xi[0]), k + 1
                 break
-            meas = (float(xi[0]) if measured == "response" else y[k]) + noise[k]
-            q = math.floor((meas + s.lvdt_range) / lsb + 0.5)
-            r = pil.step(0 if q < 0 else (top if q > top else q), 0, flags_at.get(k, 0))
+            lv = float(xi[0]) + (noise[k] if measured == "response" else 0.0)
+            q = math.floor((lv + s.lvdt_range) / lsb + 0.5)
+            q = 0 if q < 0 else (top if q > top else q)
+            qm = q
+            if measured != "response":
+                qm = math.floor((y[k] + noise[k] + s.lvdt_range) / lsb + 0.5)
+                qm = 0 if qm < 0 else (top if qm > top else qm)
+            qp = math.floor((float(xi[2]) - p_atm) / p_lsb + 0.5)
+            qp = 0 if qp < 0 else (p_top if qp > p_top else qp)
+            r = pil.step(q, qp, flags_at.get(k, 0), qm)
             reports.append(r)
-            # the plant follows the valves the firmware drives (safe ones during a fault)
+            # the plant follows the valves the firmware drives (safe ones during a fault),
+            # `delay` samples later
+            if delay:
+                acting_valves, acting = line[0]
+                line = line[1:] + [(r.valves, r.pipe)]
+            else:
+                acting_valves, acting = r.valves, r.pipe
             Cs = Ce = 0.0
             for j in range(npipe):
-                d = ((r.valves >> j) & 1) - opening[j]
+                d = ((acting_valves >> j) & 1) - opening[j]
                 d = -rate if d < -rate else (rate if d > rate else d)
                 Cs += opening[j] * Cp[j]
                 opening[j] += d
                 Ce += opening[j] * Cp[j]
-            x[k], f[k], v[k], pipe[k], Cr[k], instr[k] = (float(xi[0]), r.f_hat, r.valid, r.pipe,
+            x[k], f[k], v[k], pipe[k], Cr[k], instr[k] = (float(xi[0]), r.f_hat, r.valid, acting,
                                                           Cs, r.instructions)
             for a, val in zip(ins, (y[k], yd[k], y[k + 1], yd[k + 1], Cs, Ce)):
                 a[0] = val

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..budgets import FIRMWARE
+from ..budgets import FIRMWARE, instruction_budget
 from ..codegen.build import tool, run
 from ..codegen.cost import FORBIDDEN, binary_graph, worst_depth
 from ..codegen.generate import DEFAULT_OUT, ROOT, generate
@@ -173,6 +173,7 @@ def firmware_report(rig: Rig, build: Path = BUILD, gen_dir: Path = DEFAULT_OUT,
         "forbidden_symbols": forbidden,
         # beyond the required keys
         "estimator": kind,
+        "law": rig.file.controller.law,
         "cpu_load_at_model_rate": ins[kind]["max"] * fs / clk,
         "stack_reserved": r["stack_reserved"],
         "ram_static_bytes": r["ram_bytes"] - r["stack_reserved"],
@@ -192,13 +193,14 @@ def checks(rep: dict) -> list[tuple[str, bool, str]]:
     """(what, ok, figure) for every limit in `budgets.FIRMWARE`."""
     B = FIRMWARE
     kind = rep["estimator"]
+    IB = instruction_budget(rep.get("law", "paper"))
     out = [
         (f"flash <= {B['flash_bytes']} B", rep["flash_bytes"] <= B["flash_bytes"], f"{rep['flash_bytes']} B"),
         (f"RAM incl. stack <= {B['ram_bytes']} B", rep["ram_bytes"] <= B["ram_bytes"], f"{rep['ram_bytes']} B"),
         ("worst stack depth <= the reserved stack", rep["stack_bytes"] <= rep["stack_reserved"],
          f"{rep['stack_bytes']} of {rep['stack_reserved']} B"),
-        (f"{kind} loop iteration <= {B['instructions_per_step'][kind]} instructions",
-         rep["instructions_per_step"]["max"] <= B["instructions_per_step"][kind],
+        (f"{kind} loop iteration <= {IB[kind]} instructions ({rep.get('law', 'paper')} law)",
+         rep["instructions_per_step"]["max"] <= IB[kind],
          f"max {rep['instructions_per_step']['max']}, median {rep['instructions_per_step']['median']}"),
         ("no double helper, heap or stdio symbol", not rep["forbidden_symbols"],
          ", ".join(rep["forbidden_symbols"]) or "none"),
@@ -208,9 +210,9 @@ def checks(rep: dict) -> list[tuple[str, bool, str]]:
          str(rep["fpu_enabled_before_float"])),
     ]
     for k, v in rep["instructions"].items():
-        if k != kind and k in B["instructions_per_step"]:
-            out.append((f"{k} loop iteration <= {B['instructions_per_step'][k]} instructions",
-                        v["max"] <= B["instructions_per_step"][k], f"max {v['max']}, median {v['median']}"))
+        if k != kind and k in IB:
+            out.append((f"{k} loop iteration <= {IB[k]} instructions ({rep.get('law', 'paper')} law)",
+                        v["max"] <= IB[k], f"max {v['max']}, median {v['median']}"))
         out.append((f"PIL >= {B['pil_samples_per_second']:g} samples/s ({k})",
                     v["pil_samples_per_second"] >= B["pil_samples_per_second"],
                     f"{v['pil_samples_per_second']:.0f} samples/s"))

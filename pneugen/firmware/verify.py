@@ -33,7 +33,7 @@ def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = No
         ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
                                  f_true=ex.f_true[:n])
     meas = sc.file.loop.measured
-    py = run_closed(rig, ex, meas, False, startup_rig(rig))
+    py = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
     sil = CController(rig, "float").loop(ex, meas)
     pil = run_pil(rig, ex, meas, elf)
     p = pil.result

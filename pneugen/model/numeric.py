@@ -62,6 +62,19 @@ def _matrices():
     return tuple(sp.lambdify(PARAMS, m, "numpy") for m in (A, B1, C, D1))
 
 
+@functools.cache
+def _ab_functions():
+    lin = derive().linear
+    return sp.lambdify(PARAMS, lin.A, "numpy"), sp.lambdify(PARAMS, lin.B, "numpy")
+
+
+def linear_matrices(rig: Rig, C_r: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the linearisation, d/dt xi = A xi + B (y, ydot), xi = (x, v, p_s, p_r)."""
+    fa, fb = _ab_functions()
+    args = _args(rig, C_r)
+    return np.array(fa(*args), float), np.array(fb(*args), float)
+
+
 def state_space(rig: Rig, C_r: float) -> control.StateSpace:
     """The linearised rig as a python-control system, input y, output x (derivative input removed)."""
     mats = [np.array(f(*_args(rig, C_r)), float) for f in _matrices()]

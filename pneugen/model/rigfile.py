@@ -224,6 +224,17 @@ class Rig:
         rig = dataclasses.replace(self.file.rig, sprung_mass=mass, static_gauge_pressure=None)
         return dataclasses.replace(self, file=dataclasses.replace(self.file, rig=rig))
 
+    def with_controller(self, **changes) -> "Rig":
+        """The same rig with other [controller] settings (e.g. law="paper"), checked."""
+        import dataclasses
+
+        from ..schema import check_fields
+
+        ctl = dataclasses.replace(self.file.controller, **changes)
+        problem = check_fields(ctl)
+        if problem:
+            raise ModelFileError(f"{self.source}: [controller] {problem}")
+        return dataclasses.replace(self, file=dataclasses.replace(self.file, controller=ctl))
 
     def with_estimator(self, **changes) -> "Rig":
         """The same rig with other [estimator] settings (e.g. kind="chirp"), checked."""

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..control.switching import SwitchingController
+from ..control.laws import LoopLaw, loop_law, valve_targets
 from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..model import numeric as N
 from ..model.rigfile import Rig
@@ -114,27 +114,43 @@ def _measure(v, sens):
     return ca.fmin(ca.fmax(q, 0.0), 2**sens.lvdt_bits - 1) * lsb - sens.lvdt_range
 
 
-def closed_loop_step(rig: Rig, est: WindowedEstimator, ctl: SwitchingController, measured: str,
-                     oracle: bool) -> tuple[ca.Function, int]:
+def _measure_pressure(p_gauge, sens):
+    """Pressure-gauge ADC in CasADi: 0 .. pressure_range, rounded to the LSB."""
+    if sens.pressure_bits <= 0:
+        return p_gauge
+    lsb = sens.pressure_range / 2**sens.pressure_bits
+    q = ca.floor(p_gauge / lsb + 0.5)
+    return ca.fmin(ca.fmax(q, 0.0), 2**sens.pressure_bits - 1) * lsb
+
+
+def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: str,
+                     oracle: bool, delay: int = 0, valve_time: float = 0.0
+                     ) -> tuple[ca.Function, int]:
     """One sample of the closed loop as a CasADi Function.
 
-    state = [xi (4), estimator state, controller state (2), valve openings (n_pipes)]
+    state = [xi (4), estimator state, law state, valve command delay line (delay), valve
+    openings (n_pipes)]
     inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
-    outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, pipe_k, C_r at the step start, v_k)
+    outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
+    step start, v_k)
     """
     dt = 1.0 / est.cfg.sample_rate
     pl = plant(rig, dt)
     ne = est.layout.size
+    nc = len(law.state0)
     npipe = len(rig.pipes)
-    nx = 4 + ne + 2 + npipe
+    nx = 4 + ne + nc + delay + npipe
     X = ca.SX.sym("state", nx)
     y0, yd0, y1, yd1, nz, ftrue = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "n", "f_true"))
     xi = X[0:4]
     es = X[4:4 + ne]
-    cs = X[4 + ne:6 + ne]
-    op = X[6 + ne:]
-    signal = xi[0] if measured == "response" else y0
-    m = _measure(signal + nz, rig.file.sensors)
+    cs = X[4 + ne:4 + ne + nc]
+    line = X[4 + ne + nc:4 + ne + nc + delay]
+    op = X[4 + ne + nc + delay:]
+    sens = rig.file.sensors
+    lvdt = _measure(xi[0] + (nz if measured == "response" else 0.0), sens)
+    m = lvdt if measured == "response" else _measure(y0 + nz, sens)
+    p_meas = _measure_pressure(xi[2] - rig.file.rig.atmospheric_pressure, sens)
     es_next, outs = est.step([es[i] for i in range(ne)], m, CasadiOps)
     f_hat, valid = outs[0], outs[1]
     if oracle:
@@ -142,21 +158,21 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, ctl: SwitchingController,
         f_in, v_in = ftrue, ca.if_else(ftrue > 0.0, 1.0, 0.0)
     else:
         f_in, v_in = f_hat, valid
-    cs_next, pipe = ctl.step([cs[0], cs[1]], f_in, v_in, CasadiOps)
-    cs_next = ca.vertcat(*cs_next)
+    cs_next, config = law.step(cs, f_in, v_in, lvdt, p_meas)
+    # the valves act on the command `delay` samples old
+    acting = line[0] if delay else config
+    line_next = [line[i] for i in range(1, delay)] + [config] if delay else []
     C = [p.restriction for p in rig.pipes]
     C_start = sum(op[j] * C[j] for j in range(npipe))
-    vt = ctl.cfg.valve_time
-    rate = 1.0 if vt <= 0 else min(1.0, dt / vt)
+    rate = 1.0 if valve_time <= 0 else min(1.0, dt / valve_time)
     op_next = []
-    for j in range(npipe):
-        target = ca.if_else(pipe == j, 1.0, 0.0)
+    for j, target in enumerate(valve_targets(law.valves, acting, npipe)):
         op_next.append(op[j] + ca.fmin(ca.fmax(target - op[j], -rate), rate))
     C_end = sum(op_next[j] * C[j] for j in range(npipe))
     xi_next = pl.step(xi, y0, yd0, y1, yd1, C_start, C_end)
-    state_next = ca.vertcat(xi_next, *es_next, cs_next, *op_next)
+    state_next = ca.vertcat(xi_next, *es_next, cs_next, *line_next, *op_next)
     f = ca.Function("pneugen_loop_step", [X, y0, yd0, y1, yd1, nz, ftrue],
-                    [state_next, ca.vertcat(xi[0], xi[2], xi[3], f_hat, valid, pipe, C_start,
+                    [state_next, ca.vertcat(xi[0], xi[2], xi[3], f_hat, valid, acting, C_start,
                                             xi[1])],
                     ["state", "y0", "yd0", "y1", "yd1", "noise", "f_true"],
                     ["state_next", "out"])
@@ -171,23 +187,38 @@ def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
     return ca.Function(f"loop_block_{m}", ins, [states[:, -1], outs])
 
 
-def _initial_loop_state(rig, est, ctl, pl) -> np.ndarray:
-    op = np.zeros(len(rig.pipes))
-    op[ctl.safe] = 1.0
-    return np.concatenate([pl.x0, est.initial_state(), ctl.initial_state(), op])
+def _initial_loop_state(rig, est, law: LoopLaw, pl, delay: int) -> np.ndarray:
+    op = np.array([1.0 if law.valves[law.safe] & (1 << j) else 0.0
+                   for j in range(len(rig.pipes))])
+    return np.concatenate([pl.x0, est.initial_state(), law.state0, np.full(delay, law.safe), op])
+
+
+def controller_reference(rig: Rig) -> tuple[float, float]:
+    """(x, p_gauge) of the quantised start-up reading (what the firmware's observer references)."""
+    from ..identify.mass import reading_from_counts, startup_counts
+
+    p, z = reading_from_counts(rig, *startup_counts(rig))
+    return z - rig.z0, p
 
 
 def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
-               controller_rig: Rig | None = None, progress=None) -> LoopResult:
-    """Adaptive (estimator-driven) or oracle loop over the whole excitation."""
+               controller_rig: Rig | None = None, progress=None, law: str | None = None,
+               design_rig: Rig | None = None) -> LoopResult:
+    """Adaptive (estimator-driven) or oracle loop over the whole excitation. law: "paper" or
+    "transient" (default: the controller rig's [controller] law); design_rig: the model file the
+    transient law was generated from (default the controller's rig)."""
     t0 = time.perf_counter()
     est = WindowedEstimator(rig.estimator)
-    ctl = SwitchingController(controller_rig or rig, sample_rate=est.cfg.sample_rate)
+    crig = controller_rig or rig
+    cfg = crig.file.controller
+    lw = loop_law(crig, est.cfg.sample_rate, law, reference=controller_reference(rig),
+                  design_rig=design_rig)
+    delay = int(round(cfg.valve_delay * est.cfg.sample_rate))
     pl = plant(rig, 1.0 / est.cfg.sample_rate)
-    f, nx = closed_loop_step(rig, est, ctl, measured, oracle)
+    f, nx = closed_loop_step(rig, est, lw, measured, oracle, delay, cfg.valve_time)
     n = len(ex.t)
     out = np.empty((8, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v
-    state = _initial_loop_state(rig, est, ctl, pl)
+    state = _initial_loop_state(rig, est, lw, pl, delay)
     stopped = None
     blk = _block_function(f, nx, BLOCK)
     y_next = np.append(ex.y[1:], ex.y[-1])
@@ -227,7 +258,7 @@ def _diameters(rig: Rig, pipe: np.ndarray) -> np.ndarray | None:
     if all(v is None for v in d):
         return None
     arr = np.array([np.nan if v is None else v for v in d])
-    return np.where(pipe >= 0, arr[np.clip(pipe, 0, len(d) - 1)], np.nan)
+    return np.where((pipe >= 0) & (pipe < len(d)), arr[np.clip(pipe, 0, len(d) - 1)], np.nan)
 
 
 def run_fixed(rig: Rig, ex: ExcitationSeries, C_r: np.ndarray, pipe: np.ndarray,

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.config import LAWS
 from ..control.switching import SwitchingController
 from ..errors import ModelFileError
 from ..model import numeric as N
@@ -50,6 +51,11 @@ def expand_modes(rig: Rig, sc: Scenario, modes) -> list[str]:
             out += [f"passive:{n}" for n in names]
         elif m in ("adaptive", "oracle", "passive:optimal"):
             out.append(m)
+        elif m.startswith(("adaptive:", "oracle:")):
+            if m.split(":", 1)[1] not in LAWS:
+                raise ModelFileError(f"mode {m!r}: no law named {m.split(':', 1)[1]!r} "
+                                     f"(laws: {', '.join(LAWS)})")
+            out.append(m)
         elif m == "scheduled":
             if not sc.file.loop.switch:
                 raise ModelFileError(f"{sc.source}: mode 'scheduled' needs [[loop.switch]] entries")
@@ -60,8 +66,8 @@ def expand_modes(rig: Rig, sc: Scenario, modes) -> list[str]:
                                      f"(pipes: {', '.join(names)})")
             out.append(m)
         else:
-            raise ModelFileError(f"unknown mode {m!r} (adaptive, oracle, scheduled, "
-                                 f"passive:<pipe>, passive:optimal)")
+            raise ModelFileError(f"unknown mode {m!r} (adaptive, adaptive:<law>, oracle, "
+                                 f"oracle:<law>, scheduled, passive:<pipe>, passive:optimal)")
     for sw in sc.file.loop.switch:
         if sw.pipe not in names:
             raise ModelFileError(f"{sc.source}: [[loop.switch]] pipe = {sw.pipe!r}: no such pipe")
@@ -122,11 +128,14 @@ def _progress(label: str, total_s: float):
 
 def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = None,
                  controller_rig: Rig | None = None, progress: bool = True,
-                 c_controller=None) -> ScenarioRun:
+                 c_controller=None, design_rig: Rig | None = None) -> ScenarioRun:
     """Every mode of the scenario. c_controller: a `codegen.sil.CController`: the adaptive mode
     then runs on the generated C (estimator + controller, and the plant generated from the same
     CasADi model), the others in Python."""
     t0 = time.perf_counter()
+    if design_rig is None:
+        # the transient law's matrices: the model file's (what `pneugen generate` emits)
+        design_rig = rig if controller_rig is None else controller_rig
     if controller_rig is None:
         # the adaptive controller knows the model file and the mass of its start-up reading
         # (what the firmware does), not the plant's damping override
@@ -152,10 +161,12 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
             r = c_controller.loop(ex, sc.file.loop.measured)
             if show:
                 show(1.0)
-        elif m in ("adaptive", "oracle"):
+        elif m.split(":")[0] in ("adaptive", "oracle"):
             # the oracle: the true frequency and the true plant's rule
-            r = run_closed(rig, ex, sc.file.loop.measured, m == "oracle",
-                           None if m == "oracle" else controller_rig, progress=show)
+            kind, _, law = m.partition(":")
+            r = run_closed(rig, ex, sc.file.loop.measured, kind == "oracle",
+                           None if kind == "oracle" else controller_rig, progress=show,
+                           law=law or None, design_rig=None if kind == "oracle" else design_rig)
         else:
             C, pipe = fixed_schedule(rig, len(ex.t), ex.t, m, sc.file.loop.switch, initial)
             r = run_fixed(rig, ex, C, pipe, m)

@@ -34,7 +34,9 @@ int main(int argc, char **argv) {
     phase += 2.0 * M_PI * f / fs;
     lcg = lcg * 1103515245u + 12345u;
     y = 3e-3 * sin(phase) + 2e-6 * ((double)((lcg >> 16) & 0x7fff) / 32767.0 - 0.5);
-    pneugen_step((casadi_real)y, &o);
+    /* the spring pressure follows the height (about 40 kPa per 10 mm, Table 1) */
+    pneugen_step((casadi_real)y, (casadi_real)y,
+                 (casadi_real)(PNEUGEN_P_GAUGE_NOMINAL - 4e6 * y), &o);
   }
   printf("%.6f %d %d\n", (double)o.f_hat, o.valid, o.pipe);
   return 0;

@@ -13,7 +13,8 @@ int pneugen_sil_run(int n, const double *y, double *f_hat, double *quality, int 
   int k;
   pneugen_out_t o;
   for (k = 0; k < n; ++k) {
-    pneugen_step((casadi_real)y[k], &o);
+    /* a recorded signal carries no pressure: NaN (the transient law then follows the paper) */
+    pneugen_step((casadi_real)y[k], (casadi_real)y[k], (casadi_real)__builtin_nan(""), &o);
     f_hat[k] = (double)o.f_hat;
     quality[k] = (double)o.quality;
     valid[k] = o.valid;
@@ -50,13 +51,26 @@ static casadi_real adc(double v, double range, int bits) {
   return pneugen_lvdt_from_counts((int32_t)q);
 }
 
+static casadi_real pressure_adc(double p, double range, int bits) {
+  double lsb, q, top;
+  if (bits <= 0) return (casadi_real)p;
+  lsb = range / (double)(1L << bits);
+  q = __builtin_floor(p / lsb + 0.5);
+  top = (double)((1L << bits) - 1);
+  q = q < 0.0 ? 0.0 : (q > top ? top : q);
+  return pneugen_pressure_from_counts((int32_t)q);
+}
+
 /* closed loop: xi (4, in/out), excitation y, yd (n+1 samples: the last step needs y[n]),
- * measurement noise (n), per pipe C_r; outputs per sample x, f_hat, valid, pipe, C_r. */
+ * measurement noise (n), per pipe C_r, the valve delay (samples; the delay line `line` holds
+ * the commands in flight, in/out), per configuration the valve mask; outputs per sample x,
+ * f_hat, valid, the configuration acting, C_r. */
 int pneugen_sil_loop(int n, double *xi, const double *y, const double *yd, const double *noise,
-                     int measure_response, double lvdt_range, int lvdt_bits, int n_pipes,
-                     const double *C, double valve_rate, double *opening, double *x_out,
-                     double *f_out, int *valid_out, int *pipe_out, double *C_out) {
-  int k, j;
+                     int measure_response, double lvdt_range, int lvdt_bits, double p_atm,
+                     double p_range, int p_bits, int n_pipes, const double *C, double valve_rate,
+                     double *opening, int delay, int *line, double *x_out, double *f_out,
+                     int *valid_out, int *pipe_out, double *C_out) {
+  int k, j, acting;
   double xn[4], Cs, Ce, op_next[32];
   const double *arg[7];
   double *res[1];
@@ -65,13 +79,23 @@ int pneugen_sil_loop(int n, double *xi, const double *y, const double *yd, const
   pneugen_out_t o;
   if (n_pipes > 32) return -1;
   for (k = 0; k < n; ++k) {
-    casadi_real m = adc((measure_response ? xi[0] : y[k]) + noise[k], lvdt_range, lvdt_bits);
-    pneugen_step(m, &o);
+    casadi_real lv = adc(xi[0] + (measure_response ? noise[k] : 0.0), lvdt_range, lvdt_bits);
+    casadi_real m = measure_response ? lv : adc(y[k] + noise[k], lvdt_range, lvdt_bits);
+    casadi_real pg = pressure_adc(xi[2] - p_atm, p_range, p_bits);
+    pneugen_step(m, lv, pg, &o);
+    if (delay > 0) {
+      acting = line[0];
+      for (j = 0; j + 1 < delay; ++j) line[j] = line[j + 1];
+      line[delay - 1] = o.pipe;
+    } else {
+      acting = o.pipe;
+    }
     Cs = 0.0;
     for (j = 0; j < n_pipes; ++j) Cs += opening[j] * C[j];
     Ce = 0.0;
     for (j = 0; j < n_pipes; ++j) {
-      double target = (o.pipe == j) ? 1.0 : 0.0, d = target - opening[j];
+      double target = (pneugen_config_valves[acting] >> j) & 1u ? 1.0 : 0.0;
+      double d = target - opening[j];
       d = d < -valve_rate ? -valve_rate : (d > valve_rate ? valve_rate : d);
       op_next[j] = opening[j] + d;
       Ce += op_next[j] * C[j];
@@ -79,7 +103,7 @@ int pneugen_sil_loop(int n, double *xi, const double *y, const double *yd, const
     x_out[k] = xi[0];
     f_out[k] = (double)o.f_hat;
     valid_out[k] = o.valid;
-    pipe_out[k] = o.pipe;
+    pipe_out[k] = acting;
     C_out[k] = Cs;
     arg[0] = xi;
     arg[1] = &y[k];

@@ -1,0 +1,458 @@
+"""The transient-aware valve law: the paper's steady-state choice, plus moves that damp transients.
+
+Why: at omega_tr the narrow and wide configurations transmit the same |X/Y| with different phase,
+so the paper's switch leaves a free oscillation at the new natural frequency, which the wide pipe
+barely damps (zeta ~ 1e-3). This law keeps the paper's choice as the *target* configuration t and
+moves the valves (any pipe alone, or all shut) whenever that is predicted to remove the free
+oscillation faster than staying put.
+
+Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_matrices`):
+
+- configurations c: each pipe alone (C_r of the pipe) and, with `allow_closed`, all valves shut
+  (C_r = 0); per c the scaled state matrix A_c and its exact discretisation Ad_c = exp(A_c dt);
+- the steady forced response to a harmonic excitation w = (y, ydot/omega): xi_ss = Pi_c(omega) w
+  with Pi_c = [Re X_c, Im X_c], X_c(i omega) = (i omega I - A_c)^-1 (b_y + i omega b_ydot) (the
+  Sylvester equation A Pi - Pi S + B = 0). Each entry is evaluated as a rational function of
+  Omega = omega^2 from the numerator and denominator polynomials of the state transfer functions;
+- the free-oscillation energy around the target, J = e^T P_t e, e = xi - Pi_t w, with P_t the
+  Lyapunov matrix of A_t for the weight x^2 (J = integral of the free response's x^2 in mm^2 s);
+- an observer (Kalman filter) of z = (xi, w): xi from the LVDT (x) and the spring pressure (p_s),
+  w a harmonic exosystem rotating at the estimated frequency. With w harmonic the discretisation
+  is exact: xi+ = Ad xi + (Pi R - Ad Pi) w, w+ = R w, R the rotation by omega dt;
+- the decision, every sample: predict the state when a command would act (after the valve delay,
+  under the current configuration), then for every c the state `horizon` later, and its J.
+  Stay, unless some c cuts J by `band`; once J is below `free_threshold` of the forced response's
+  own energy, go to the target. Moves are rate limited (min_gap, a token bucket of
+  max_switch_rate), never made while a command is in flight, while the estimate is invalid or
+  before the start-up reading;
+- a health monitor: the normalised innovation squared (NIS) of the observer, low-pass filtered;
+  above `observer_nis_limit`, or on an implausible sensor sample, the observer is declared
+  diverged: its covariance is reset and the valves follow the paper's law until it has been
+  healthy for `observer_recover_time`.
+
+The step is a CasADi SX function (the reference in double, `pneugen generate` emits it as float
+C); `TransientDesign` holds every number it is built from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+import scipy.signal as ssig
+
+from ..model import numeric as N
+from ..model.rigfile import Rig
+from .config import ControllerConfig
+from .switching import SwitchingController
+
+# state scaling: x (m), v (m/s), p_s (Pa), p_r (Pa) -> mm, cm/s, kPa, kPa; w (m) -> mm
+SCALE = np.array([1e-3, 1e-2, 1e3, 1e3])
+W_SCALE = 1e-3
+LYAP_SHIFT = 1e-3  # 1/s: A - shift I for the Lyapunov equation (the marginal total-mass mode)
+P0 = np.array([1.0, 1.0, 100.0, 100.0, 10.0, 10.0])  # initial covariance, scaled units^2
+NZ = 6  # observer state: xi (4) + w (2)
+NP = NZ * (NZ + 1) // 2
+
+
+def _tri_index():
+    return [(i, j) for i in range(NZ) for j in range(i, NZ)]
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One valve state: a pipe alone, or all shut."""
+
+    name: str
+    C_r: float
+    valves: int  # bit k: the valve of pipe k is open
+
+
+@dataclass(frozen=True)
+class OmegaPoly:
+    """Re/Im parts of the state transfer functions X_i(i omega) as polynomials in Omega_n.
+
+    p(s) = sum_k p_k s^k -> p(i omega) = pr(Omega) + i omega pi(Omega); omega is normalised by
+    omega_ref (coefficients rescaled) so that the float evaluation is well conditioned."""
+
+    omega_ref: float
+    den_r: np.ndarray  # highest power first
+    den_i: np.ndarray
+    num_r: list  # per state
+    num_i: list
+
+
+def _split_iw(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """p(s) (highest power first) -> (pr, pi) in Omega (highest first): p(iw) = pr + i w pi."""
+    c = p[::-1]  # lowest first
+    pr = [c[k] * (-1) ** (k // 2) for k in range(0, len(c), 2)]
+    pim = [c[k] * (-1) ** ((k - 1) // 2) for k in range(1, len(c), 2)]
+    return np.array(pr[::-1] or [0.0]), np.array(pim[::-1] or [0.0])
+
+
+def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float) -> OmegaPoly:
+    """The Re/Im polynomials of X(i omega) = (i omega I - A)^-1 (b_y + i omega b_yd), one per
+    state of A (state space in any units; `omega` normalised by omega_ref)."""
+    n = A.shape[0]
+    num_y, den = ssig.ss2tf(A, B[:, [0]], np.eye(n), np.zeros((n, 1)))
+    num_yd, _ = ssig.ss2tf(A, B[:, [1]], np.eye(n), np.zeros((n, 1)))
+    deg = len(den) - 1
+    # in normalised s_n = s / omega_ref: p_k s^k = (p_k omega_ref^k) s_n^k
+    pw = omega_ref ** np.arange(deg + 1)[::-1]
+    nums = []
+    for i in range(n):
+        ny = np.concatenate([np.zeros(deg + 1 - len(num_y[i])), num_y[i]])
+        nyd = np.concatenate([np.zeros(deg + 1 - len(num_yd[i])), num_yd[i]])
+        # b_y + s b_yd: the ydot numerator shifted one power up
+        full = np.concatenate([[0.0], ny]) + np.concatenate([nyd, [0.0]])
+        pw1 = omega_ref ** np.arange(deg + 2)[::-1]
+        nums.append(full * pw1)
+    d = np.concatenate([[0.0], den * pw])
+    k = np.max(np.abs(d))
+    d, nums = d / k, [v / k for v in nums]
+    dr, di = _split_iw(d)
+    nr, ni = zip(*(_split_iw(v) for v in nums))
+    return OmegaPoly(omega_ref, dr, di, list(nr), list(ni))
+
+
+def _horner(coeffs, x):
+    acc = 0.0
+    for c in coeffs:
+        acc = acc * x + float(c)
+    return acc
+
+
+def pi_matrix(poly: OmegaPoly, omega, scale_rows=None):
+    """Pi(omega) = [Re X, Im X] (n x 2), numpy or CasADi omega; rows divided by scale_rows."""
+    wn = omega / poly.omega_ref
+    Om = wn * wn
+    dr, di = _horner(poly.den_r, Om), _horner(poly.den_i, Om)
+    inv = 1.0 / (dr * dr + Om * di * di)
+    rows = []
+    for i, (nr_c, ni_c) in enumerate(zip(poly.num_r, poly.num_i)):
+        nr, ni = _horner(nr_c, Om), _horner(ni_c, Om)
+        re = (nr * dr + Om * ni * di) * inv
+        im = wn * (ni * dr - nr * di) * inv
+        s = 1.0 if scale_rows is None else float(scale_rows[i])
+        rows.append((re / s, im / s))
+    return rows
+
+
+@dataclass(frozen=True)
+class TransientDesign:
+    """Every number of the transient law, computed from the model file (never typed in)."""
+
+    configs: tuple  # Configuration
+    n_pipes: int
+    dt: float
+    delay: int  # samples
+    horizon: int  # samples
+    gap: int  # samples
+    Ad: tuple  # per config, 4x4, scaled
+    Ed: tuple  # Ad^delay
+    Eh: tuple  # Ad^horizon
+    P: tuple  # per pipe configuration: Lyapunov matrix (4x4) of the weight x^2 (mm^2 s)
+    polys: tuple  # OmegaPoly per config (physical units; rows scaled at evaluation)
+    row_scale: np.ndarray  # SCALE / W_SCALE
+    Qd: np.ndarray  # observer process noise per sample (6)
+    Rm: np.ndarray  # measurement noise variances (2): x (mm^2), p_s (kPa^2)
+    nis_alpha: float
+    recover: int  # samples
+    token_rate: float  # tokens per sample
+    burst: float
+    x_limit: float  # plausible |LVDT deviation| (m)
+    p_limit: float  # plausible |pressure deviation| (Pa)
+
+
+def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1000.0
+           ) -> TransientDesign:
+    """The law's matrices for the rig (the controller's rig: the file's, or the start-up mass)."""
+    cfg = cfg or rig.file.controller
+    fs = float(sample_rate)
+    dt = 1.0 / fs
+    configs = [Configuration(p.name, p.restriction, 1 << k) for k, p in enumerate(rig.pipes)]
+    if cfg.allow_closed:
+        configs.append(Configuration("closed", 0.0, 0))
+    T = np.diag(SCALE)
+    Ti = np.diag(1.0 / SCALE)
+    omega_ref = math.sqrt(N.value(rig, "omega_tr_sq"))
+    Ad, Ed, Eh, P, polys = [], [], [], [], []
+    delay = int(round(cfg.valve_delay * fs))
+    horizon = max(1, int(round(cfg.horizon * fs)))
+    Q = np.diag([1.0, 0.0, 0.0, 0.0])
+    for k, c in enumerate(configs):
+        A, B = N.linear_matrices(rig, c.C_r)
+        As = Ti @ A @ T
+        ad = sla.expm(As * dt)
+        Ad.append(ad)
+        Ed.append(np.linalg.matrix_power(ad, delay))
+        Eh.append(np.linalg.matrix_power(ad, horizon))
+        if k < len(rig.pipes):
+            P.append(sla.solve_continuous_lyapunov((As - LYAP_SHIFT * np.eye(4)).T, -Q))
+        polys.append(omega_poly(A, B, omega_ref))
+    sens = rig.file.sensors
+    lsb_x = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
+    lsb_p = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
+    var_x = max(sens.lvdt_accuracy**2, lsb_x**2 / 12) / SCALE[0] ** 2
+    var_p = max(lsb_p**2 / 12, 1.0) / SCALE[2] ** 2
+    qx, qw = cfg.observer_model_noise, cfg.observer_excitation_noise
+    return TransientDesign(
+        configs=tuple(configs), n_pipes=len(rig.pipes), dt=dt, delay=delay, horizon=horizon,
+        gap=max(delay, int(round(cfg.min_gap * fs)), 1),
+        Ad=tuple(Ad), Ed=tuple(Ed), Eh=tuple(Eh), P=tuple(P), polys=tuple(polys),
+        row_scale=SCALE / W_SCALE, Qd=np.array([qx, qx, qx, qx, qw, qw]) * dt,
+        Rm=np.array([var_x, var_p]), nis_alpha=min(1.0, dt / cfg.observer_nis_time),
+        recover=int(round(cfg.observer_recover_time * fs)),
+        token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
+        x_limit=sens.lvdt_range, p_limit=sens.pressure_range)
+
+
+# ------------------------------------------------------------------------------- state layout
+@dataclass(frozen=True)
+class StateLayout:
+    """Positions in the law's state vector."""
+
+    n_paper: int = 2
+
+    @property
+    def names(self) -> list[str]:
+        return ([f"z{i}" for i in range(NZ)] + [f"P{i}{j}" for i, j in _tri_index()]
+                + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
+                   "healthy_for"])
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+
+LAYOUT = StateLayout()
+
+
+def _sel(idx, values):
+    """values[idx] for a symbolic integer idx (if_else chain; values: list of SX/numbers)."""
+    out = values[-1]
+    for k in range(len(values) - 2, -1, -1):
+        out = ca.if_else(idx == k, values[k], out)
+    return out
+
+
+def _sel_mat(idx, mats, symmetric: bool = False):
+    """Elementwise selection of constant matrices by a symbolic index."""
+    r, c = np.shape(mats[0])
+    M = ca.SX(r, c)
+    for i in range(r):
+        for j in range(c):
+            if symmetric and j < i:
+                M[i, j] = M[j, i]
+                continue
+            vals = [float(m[i, j]) for m in mats]
+            if all(v == vals[0] for v in vals):
+                M[i, j] = vals[0]
+            else:
+                M[i, j] = _sel(idx, vals)
+    return M
+
+
+def _rot_pow(c, s, n: int):
+    """(cos n theta, sin n theta) from (cos theta, sin theta) by binary powering."""
+    rc, rs = None, None
+    bc, bs = c, s
+    while n > 0:
+        if n & 1:
+            if rc is None:
+                rc, rs = bc, bs
+            else:
+                rc, rs = rc * bc - rs * bs, rc * bs + rs * bc
+        n >>= 1
+        if n:
+            bc, bs = bc * bc - bs * bs, 2 * bc * bs
+    return (1.0, 0.0) if rc is None else (rc, rs)
+
+
+def _rotate(w, c, s):
+    return ca.vertcat(c * w[0] + s * w[1], -s * w[0] + c * w[1])
+
+
+class TransientLaw:
+    """The law for one rig; `step_function` is what the loop, the SIL and the firmware run."""
+
+    def __init__(self, rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1000.0):
+        self.rig = rig
+        self.cfg = cfg or rig.file.controller
+        self.fs = float(sample_rate)
+        self.d = design(rig, self.cfg, self.fs)
+        # the target: the paper's choice, with the law's own (smaller) hysteresis
+        self.paper = SwitchingController(
+            rig, dataclasses.replace(self.cfg, hysteresis=self.cfg.target_hysteresis), self.fs)
+        self.layout = LAYOUT
+
+    @property
+    def n_configs(self) -> int:
+        return len(self.d.configs)
+
+    def initial_state(self) -> list[float]:
+        st = [0.0] * NZ
+        st += [float(P0[i]) if i == j else 0.0 for i, j in _tri_index()]
+        safe = float(self.paper.safe)
+        st += self.paper.initial_state()
+        st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover)]
+        return st
+
+    # ------------------------------------------------------------------------------- the step
+    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready):
+        """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
+        (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
+        Returns (state_next, configuration index, diagnostics (healthy, nis, J_stay))."""
+        d = self.d
+        L = self.layout
+        z = X[0:NZ]
+        Pm = ca.SX(NZ, NZ)
+        for k, (i, j) in enumerate(_tri_index()):
+            Pm[i, j] = X[NZ + k]
+            Pm[j, i] = X[NZ + k]
+        g = {name: X[L.index(name)] for name in
+             ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for")}
+        omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
+        # ---- 1. measurement update (x, p_s deviations from the start-up reading, scaled)
+        mx = (x_meas - ref[0]) / SCALE[0]
+        mp = (p_meas - ref[1]) / SCALE[2]
+        plaus = ca.logic_and(ca.fabs(x_meas - ref[0]) < d.x_limit,
+                             ca.fabs(p_meas - ref[1]) < d.p_limit)
+        nu0 = ca.if_else(plaus, mx, 0.0) - z[0]
+        nu1 = ca.if_else(plaus, mp, 0.0) - z[2]
+        S00 = Pm[0, 0] + d.Rm[0]
+        S01 = Pm[0, 2]
+        S11 = Pm[2, 2] + d.Rm[1]
+        det = S00 * S11 - S01 * S01
+        idet = 1.0 / det
+        i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
+        nis = nu0 * (i00 * nu0 + i01 * nu1) + nu1 * (i01 * nu0 + i11 * nu1)
+        # K = P H^T S^-1 (6 x 2)
+        PH0, PH1 = Pm[:, 0], Pm[:, 2]
+        K0 = PH0 * i00 + PH1 * i01
+        K1 = PH0 * i01 + PH1 * i11
+        zu = z + K0 * nu0 + K1 * nu1
+        Pu = ca.SX(NZ, NZ)  # Pm - K H Pm, built symmetric (the upper triangle, mirrored)
+        for i, j in _tri_index():
+            Pu[i, j] = Pm[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j]
+            Pu[j, i] = Pu[i, j]
+        zu = ca.if_else(plaus, zu, z)
+        Pu = ca.if_else(plaus, Pu, Pm)
+        nis_f = g["nis"] + d.nis_alpha * (ca.if_else(plaus, nis, 0.0) - g["nis"])
+        diverged = ca.logic_or(nis_f > self.cfg.observer_nis_limit, ca.logic_not(plaus))
+        healthy_for = ca.if_else(diverged, 0.0, ca.fmin(g["healthy_for"] + 1.0, 1e9))
+        healthy = healthy_for >= d.recover
+        nis_f = ca.if_else(diverged, 0.0, nis_f)
+        Pu = ca.if_else(diverged, ca.diag(ca.DM(P0)), Pu)
+        xi, w = zu[0:4], zu[4:6]
+        # ---- 2. the paper's law: the target (and the fallback)
+        pst, ppipe = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
+                                     _casadi_ops(), [mod2[i] for i in range(mod2.numel())])
+        target = ppipe
+        # ---- 3. forced responses and rotations
+        th = omega * d.dt
+        th2 = th * th
+        c1 = 1 - th2 / 2 * (1 - th2 / 12 * (1 - th2 / 30))
+        s1 = th * (1 - th2 / 6 * (1 - th2 / 20 * (1 - th2 / 42)))
+        Pis = []
+        for poly in d.polys:
+            rows = pi_matrix(poly, omega, d.row_scale)
+            Pi = ca.SX(4, 2)
+            for i, (re, im) in enumerate(rows):
+                Pi[i, 0], Pi[i, 1] = re, im
+            Pis.append(Pi)
+        cmd, since = g["cmd"], g["since"]
+        P_t = _sel_mat(target, d.P, symmetric=True)
+        cd, sd = _rot_pow(c1, s1, d.delay)
+        ch, sh = _rot_pow(c1, s1, d.delay + d.horizon)
+        w_d = _rotate(w, cd, sd)
+        w_h = _rotate(w, ch, sh)
+        # forced responses of every configuration now, when a command acts, a horizon later
+        Pw = [ca.mtimes(Pi, w) for Pi in Pis]
+        Pwd = [ca.mtimes(Pi, w_d) for Pi in Pis]
+        Pwh = [ca.mtimes(Pi, w_h) for Pi in Pis]
+        # the state when a command issued now acts (nothing in flight: the current command)
+        xi_d = _sel_mat_sx(cmd, Pwd) + ca.mtimes(_sel_mat(cmd, d.Ed), xi - _sel_mat_sx(cmd, Pw))
+        ref_h = _sel_mat_sx(target, Pwh[:d.n_pipes])
+        J = []
+        for k in range(len(Pis)):
+            e = Pwh[k] + ca.mtimes(ca.DM(d.Eh[k]), xi_d - Pwd[k]) - ref_h
+            J.append(ca.mtimes(e.T, ca.mtimes(P_t, e)))
+        J_stay = _sel(cmd, J)
+        best, J_best = 0.0, J[0]
+        for k in range(1, len(J)):
+            better = J[k] < J_best
+            best = ca.if_else(better, float(k), best)
+            J_best = ca.if_else(better, J[k], J_best)
+        # the scale of "small": the free energy of an x offset as large as the forced response
+        x_re = _sel(target, [Pi[0, 0] for Pi in Pis[:d.n_pipes]])
+        x_im = _sel(target, [Pi[0, 1] for Pi in Pis[:d.n_pipes]])
+        E_f = 0.5 * ca.sumsqr(w) * (x_re * x_re + x_im * x_im) * P_t[0, 0]
+        small = J_stay < self.cfg.free_threshold * E_f
+        want_t = ca.if_else(small, target,
+                            ca.if_else(J_best < (1 - self.cfg.band) * J_stay, best, cmd))
+        want = ca.if_else(healthy, want_t, target)
+        tokens = ca.fmin(g["tokens"] + d.token_rate, d.burst)
+        # a move away from the target keeps a token to come back with
+        need = ca.if_else(want == target, 1.0, 2.0)
+        free = ca.logic_and(since >= d.gap, tokens >= need)
+        gate = ca.logic_and(ca.logic_and(valid > 0.5, ready > 0.5), free)
+        # the paper's fallback obeys its own dwell and validity; only the rate limit is shared
+        gate = ca.if_else(healthy, gate, free)
+        switch = ca.logic_and(gate, want != cmd)
+        cmd_n = ca.if_else(switch, want, cmd)
+        prev_n = ca.if_else(switch, cmd, g["prev"])
+        since_n = ca.if_else(switch, 0.0, ca.fmin(since + 1.0, 1e9))
+        tokens_n = ca.if_else(switch, tokens - 1.0, tokens)
+        applied = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
+        # ---- 4. observer prediction to the next sample under the configuration that acts
+        Pi_a = _sel_mat_sx(applied, Pis)
+        Ad_a = _sel_mat(applied, d.Ad)
+        R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
+        G = ca.mtimes(Pi_a, R) - ca.mtimes(Ad_a, Pi_a)
+        F = ca.vertcat(ca.horzcat(Ad_a, G), ca.horzcat(ca.SX(2, 4), R))
+        zp = ca.mtimes(F, zu)
+        Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd))
+        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
+                                since_n, tokens_n, nis_f, healthy_for)
+        return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+
+    def step_function(self, name: str = "pneugen_transient_step") -> ca.Function:
+        """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready) -> (state_next, config,
+        diag) as a CasADi SX Function."""
+        X = ca.SX.sym("state", self.layout.size)
+        f, v, xm, pm, rd = (ca.SX.sym(n) for n in ("f_hat", "valid", "x_meas", "p_meas", "ready"))
+        ref = ca.SX.sym("ref", 2)
+        m = ca.SX.sym("mod2", len(self.paper.coefficient_vector()))
+        outs = ca.cse(list(self.step(X, f, v, xm, pm, ref, m, rd)))  # common subexpressions
+        return ca.Function(name, [X, f, v, xm, pm, ref, m, rd], outs,
+                           ["state", "f_hat", "valid", "x_meas", "p_meas", "ref", "mod2", "ready"],
+                           ["state_next", "config", "diag"])
+
+    def valves(self, config: int) -> int:
+        return self.d.configs[int(config)].valves
+
+    def restrictions(self) -> np.ndarray:
+        return np.array([c.C_r for c in self.d.configs])
+
+
+def _sel_mat_sx(idx, mats):
+    if len(mats) == 1:
+        return mats[0]
+    out = mats[-1]
+    for k in range(len(mats) - 2, -1, -1):
+        out = ca.if_else(idx == k, mats[k], out)
+    return out
+
+
+def _casadi_ops():
+    from ..estimators.windowed import CasadiOps
+
+    return CasadiOps

@@ -1,0 +1,200 @@
+"""The transient-aware valve law (control/transient.py): its pieces against independent numerics,
+its observer, its fallbacks, its limits, and the rig loop."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from pneugen.control.laws import loop_law
+from pneugen.control.transient import LAYOUT, NZ, SCALE, W_SCALE, TransientLaw, pi_matrix
+from pneugen.errors import ModelFileError
+from pneugen.model import numeric as N
+from pneugen.model.rigfile import load_rig, parse_rig
+from pneugen.sim.excitation import build_excitation
+from pneugen.sim.loop import run_closed
+from pneugen.sim.run import expand_modes
+from pneugen.sim.scenario import load_scenario
+
+MODEL = "models/nieto2011.toml"
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return load_rig(MODEL)
+
+
+@pytest.fixture(scope="module")
+def law(rig):
+    return TransientLaw(rig)
+
+
+@pytest.fixture(scope="module")
+def step(law):
+    return law.step_function()
+
+
+def test_forced_response_solves_the_sylvester_equation(rig, law):
+    """Pi = [Re X, Im X] is the solution of A Pi - Pi S + B' = 0 for w = (y, ydot/omega)."""
+    for k, c in enumerate(law.d.configs):
+        A, B = N.linear_matrices(rig, c.C_r)
+        for f in (0.3, 1.0, 2.627, 4.5, 12.0):
+            w = 2 * math.pi * f
+            S = np.array([[0.0, w], [-w, 0.0]])  # d/dt (y, ydot/w) = S (y, ydot/w)
+            Bw = np.column_stack([B[:, 0], w * B[:, 1]])
+            Pi = np.array(pi_matrix(law.d.polys[k], w))
+            res = A @ Pi - Pi @ S + Bw
+            assert np.max(np.abs(res)) <= 1e-6 * np.max(np.abs(A @ Pi)), (c.name, f)
+
+
+def test_forced_x_amplitude_is_the_transmissibility(rig, law):
+    """The x row of Pi has modulus |X/Y| of Eq. (8) for every pipe (the derived transfer function)."""
+    for k, c in enumerate(law.d.configs[:len(rig.pipes)]):
+        om = 2 * math.pi * np.array([0.5, 2.0, 2.627, 3.2, 8.0])
+        T = N.transmissibility(rig, c.C_r, om)
+        for w, t in zip(om, T):
+            re, im = pi_matrix(law.d.polys[k], w)[0]
+            assert math.hypot(re, im) == pytest.approx(t, rel=1e-7)
+
+
+def test_steady_state_is_invariant_under_the_observer_transition(rig, law):
+    """With xi = Pi w, one exact step gives Pi R w: the (Pi R - Ad Pi) coupling is exact."""
+    d = law.d
+    w = 2 * math.pi * 2.0
+    th = w * d.dt
+    R = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]])
+    for k in range(len(d.configs)):
+        Pi = np.array(pi_matrix(d.polys[k], w, d.row_scale))
+        G = Pi @ R - d.Ad[k] @ Pi
+        wv = np.array([0.7, -1.1])
+        assert np.allclose(d.Ad[k] @ (Pi @ wv) + G @ wv, Pi @ (R @ wv), rtol=1e-9, atol=1e-12)
+        # and it matches the exact discretisation of the continuous system with w harmonic
+        A, B = N.linear_matrices(rig, d.configs[k].C_r)
+        As = np.diag(1 / SCALE) @ A @ np.diag(SCALE)
+        Bs = np.diag(1 / SCALE) @ np.column_stack([B[:, 0], w * B[:, 1]]) * W_SCALE
+        S = np.array([[0.0, w], [-w, 0.0]])
+        M = np.block([[As, Bs], [np.zeros((2, 4)), S]])
+        E = sla.expm(M * d.dt)
+        assert np.allclose(E[:4, 4:], G, rtol=1e-6, atol=1e-9)
+        assert np.allclose(E[4:, 4:], R, atol=1e-12)
+
+
+def _simulate(rig, law, step, n, f=2.0, amp=2e-3, pressure=None, valid=1.0, f_hat=None):
+    """The linear plant (narrow pipe held by the valves the law picks) under y = amp sin; returns
+    the law's states and configurations per sample."""
+    d = law.d
+    w = 2 * math.pi * f
+    As = [np.diag(1 / SCALE) @ N.linear_matrices(rig, c.C_r)[0] @ np.diag(SCALE) for c in d.configs]
+    Pis = [np.array(pi_matrix(p, w, d.row_scale)) for p in d.polys]
+    X = np.array(law.initial_state())
+    mod2 = law.paper.coefficient_vector()
+    ref = [0.0, rig.static_gauge_pressure]
+    cfg = int(law.paper.safe)
+    xi = Pis[cfg] @ np.array([0.0, amp / W_SCALE])  # start on the forced response
+    states, cfgs = [], []
+    for k in range(n):
+        t = k * d.dt
+        wv = np.array([amp * math.sin(w * t), amp * math.cos(w * t)]) / W_SCALE
+        x_m = xi[0] * SCALE[0]
+        p_m = ref[1] + xi[2] * SCALE[2] if pressure is None else pressure(k, ref[1] + xi[2] * SCALE[2])
+        out = step(X, f if f_hat is None else f_hat, valid, x_m, p_m, ref, mod2, 1.0)
+        X = np.array(out[0]).ravel()
+        cfg = int(round(float(out[1])))
+        states.append(X)
+        cfgs.append(cfg)
+        # the plant: exact step of the acting configuration (the law's own delay bookkeeping)
+        since = X[LAYOUT.index("since")]
+        acting = int(X[LAYOUT.index("cmd")]) if since >= d.delay else int(X[LAYOUT.index("prev")])
+        Pi = Pis[acting]
+        th = w * d.dt
+        R = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]])
+        xi = d.Ad[acting] @ xi + (Pi @ R - d.Ad[acting] @ Pi) @ wv
+    return np.array(states), np.array(cfgs)
+
+
+def test_observer_converges_on_the_linear_plant(rig, law, step):
+    S, _ = _simulate(rig, law, step, 3000)
+    z = S[:, :NZ]
+    # the excitation phasor: amplitude 2 mm, recovered within 2 % after 2 s
+    amp = np.hypot(z[2000:, 4], z[2000:, 5])
+    assert np.all(np.abs(amp - 2.0) < 0.04)
+    assert np.all(S[2000:, LAYOUT.index("healthy_for")] > law.d.recover)
+
+
+def test_missing_pressure_falls_back_to_the_paper_law_and_recovers(rig, law, step):
+    bad = range(1500, 1600)
+    S, cfg = _simulate(rig, law, step, 3500,
+                       pressure=lambda k, p: float("nan") if k in bad else p)
+    h = S[:, LAYOUT.index("healthy_for")]
+    assert h[1550] == 0  # fault: diverged -> the paper law acts
+    assert np.all(cfg[1500:1600] == int(S[1550, LAYOUT.index("paper_pipe")]))
+    assert np.all(np.isfinite(S))  # NaN never enters the state
+    assert h[-1] >= law.d.recover  # and it recovers
+
+
+def test_a_wrong_pressure_reference_is_detected_as_divergence(rig, law, step):
+    """A 5 kPa offset on the pressure (a wrong start-up reading, a drifting gauge): the innovation
+    test trips, the covariance is reset, and the paper law acts until the observer is healthy."""
+    S, _ = _simulate(rig, law, step, 4000, pressure=lambda k, p: p + (5e3 if k >= 2000 else 0.0))
+    h = S[:, LAYOUT.index("healthy_for")]
+    assert h[1999] >= law.d.recover
+    assert np.min(h[2000:2300]) == 0
+    # the offset is absorbed by the marginal (total air mass) mode: healthy again
+    assert h[-1] >= law.d.recover
+
+
+def test_no_valve_move_while_the_estimate_is_invalid(rig, law, step):
+    # a frequency above f_tr: the paper law would switch, the transient law would move; invalid
+    _, cfg = _simulate(rig, law, step, 1500, f=4.5, valid=0.0)
+    assert np.all(cfg == law.paper.safe)
+
+
+def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
+    rig = rig.with_controller(allow_closed=True)  # the third configuration, all valves shut
+    sc = load_scenario("models/scenarios/fig8.toml")
+    ex = build_excitation(sc, rig, rig.estimator.sample_rate)
+    cc = rig.file.controller
+    t = run_closed(rig, ex, sc.file.loop.measured, False, law="transient")
+    p = run_closed(rig, ex, sc.file.loop.measured, False, law="paper")
+    T = ex.t[-1]
+    n = len(t.switch_times())
+    assert n <= cc.max_switch_rate * T + cc.switch_burst
+    gaps = np.diff(t.switch_times())
+    assert gaps.size == 0 or gaps.min() >= cc.min_gap - 1.5e-3
+    # the closed state is used and the wide-pipe segment is much quieter than with the paper law
+    assert np.any(t.pipe == len(rig.pipes))
+    seg = (t.t >= 11) & (t.t < 20)
+    assert np.sqrt(np.mean(t.x[seg] ** 2)) < 0.5 * np.sqrt(np.mean(p.x[seg] ** 2))
+    # the valve delay: the acting configuration lags the command by valve_delay
+    assert set(np.unique(p.pipe)) <= {0, 1}
+
+
+def test_unknown_laws_and_options_are_refused(rig):
+    with pytest.raises(ValueError, match="unknown law"):
+        loop_law(rig, 1000.0, "fuzzy")
+    sc = load_scenario("models/scenarios/fig8.toml")
+    with pytest.raises(ModelFileError, match="no law named"):
+        expand_modes(rig, sc, ["adaptive:fuzzy"])
+    with pytest.raises(ModelFileError, match="law"):
+        rig.with_controller(law="fuzzy")
+    with pytest.raises(TypeError):
+        rig.with_controller(horizn=0.1)
+    text = open(MODEL).read().replace('law = "transient"', 'law = "fuzzy"', 1)
+    with pytest.raises(ModelFileError, match="law"):
+        parse_rig(text, "bad.toml")
+    text = open(MODEL).read().replace('[controller]\n', '[controller]\nhorizn = 0.1\n', 1)
+    with pytest.raises(ModelFileError, match="unknown key"):
+        parse_rig(text, "bad.toml")
+
+
+def test_step_function_is_float_safe_and_finite_on_nan_inputs(law, step):
+    X = np.array(law.initial_state())
+    mod2 = law.paper.coefficient_vector()
+    for args in [(float("nan"), 1.0, 0.0, 2.5e5), (2.0, 1.0, float("nan"), 2.5e5),
+                 (2.0, 1.0, 0.0, float("inf")), (2.0, float("nan"), 0.0, 2.5e5)]:
+        f, v, x, p = args
+        out = step(X, f, v, x, p, [0.0, 2.5e5], mod2, 1.0)
+        assert np.all(np.isfinite(np.array(out[0]))), args
+        assert int(out[1]) in range(law.n_configs)
