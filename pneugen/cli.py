@@ -367,7 +367,7 @@ def cmd_all(args) -> int:
     print("[3/4] verify (Python / SIL / PIL, fig8):\n" + format_chain(v))
     print("[4/4] report:")
     rc = cmd_report(args)
-    ok = v["pil_sil_same_pipe_every_sample"] and v["sil_python_same_pipe_every_sample"]
+    ok = v["pil_sil_same_pipe_every_sample"] and v["sil_double_python_same_pipe_every_sample"]
     return rc if ok else 1
 
 

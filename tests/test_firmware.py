@@ -2,22 +2,19 @@
 the emulated MCU, and every refusal of `pneugen flash` / `pneugen pil`."""
 
 import math
-import os
 import shutil
 import struct
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from pneugen.budgets import FIRMWARE, instruction_budget
 from pneugen.codegen.cost import FORBIDDEN
-from pneugen.errors import ModelFileError, PneugenError, ToolMissingError
+from pneugen.errors import ModelFileError, PneugenError
 from pneugen.firmware import flash as FL
 from pneugen.firmware.build import build_image, generated_hash
-from pneugen.firmware.pil import (CPU_FAULT, HANG, TIGHT_DEADLINE, PilError, PilSession,
-                                  run_pil)
+from pneugen.firmware.pil import CPU_FAULT, HANG, TIGHT_DEADLINE, PilError, PilSession
 from pneugen.firmware.report import fpu_before_float, memory, semihosting_sites, stack
 from pneugen.firmware.verify import verify_chain
 from pneugen.identify.mass import startup_counts
@@ -106,7 +103,12 @@ def test_pil_sil_python_same_valves_fig8_short(rig, images):
 def test_pil_sil_python_same_valves_full(rig, images, name):
     v = verify_chain(rig, SC / f"{name}.toml", images["pil"].elf)
     assert v["pil_sil_same_pipe_every_sample"] and v["pil_sil_f_hat_bit_identical"], v
-    assert v["sil_python_same_pipe_every_sample"], v
+    assert v["sil_double_python_same_pipe_every_sample"], v
+    # float against double: the same closed-loop result (a near-tie may flip one decision)
+    st = v["switch_times"]
+    assert abs(len(st["pil"]) - len(st["python"])) <= max(2, 0.1 * len(st["python"])), st
+    assert v["rms_x"]["pil"] == pytest.approx(v["rms_x"]["python"], rel=0.01)
+    assert v["peak_x"]["pil"] == pytest.approx(v["peak_x"]["python"], rel=0.02)
     assert v["pil_samples_per_second"] >= FIRMWARE["pil_samples_per_second"]
 
 

@@ -14,7 +14,6 @@ from pneugen.model.formulas import formulas
 from pneugen.model.rigfile import parse_rig
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.integrator import stability_function
-from pneugen.sim.loop import fixed_schedule, run_closed, run_fixed
 from pneugen.sim.plant import plant, simulate_fixed, simulate_reference
 from pneugen.sim.run import damping_for_ratio, expand_modes, run_scenario
 from pneugen.sim.scenario import load_scenario, resolve_frequency

@@ -3,7 +3,6 @@ its observer, its fallbacks, its limits, and the rig loop."""
 
 import math
 
-import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -18,7 +17,8 @@ from pneugen.sim.loop import run_closed
 from pneugen.sim.run import expand_modes
 from pneugen.sim.scenario import load_scenario
 
-MODEL = "models/nieto2011.toml"
+from .helpers import MODEL, ROOT
+
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +99,8 @@ def _simulate(rig, law, step, n, f=2.0, amp=2e-3, pressure=None, valid=1.0, f_ha
         wv = np.array([amp * math.sin(w * t), amp * math.cos(w * t)]) / W_SCALE
         x_m = xi[0] * SCALE[0]
         p_m = ref[1] + xi[2] * SCALE[2] if pressure is None else pressure(k, ref[1] + xi[2] * SCALE[2])
-        out = step(X, f if f_hat is None else f_hat, valid, x_m, p_m, ref, mod2, 1.0)
+        v = valid(k) if callable(valid) else valid
+        out = step(X, f if f_hat is None else f_hat, v, x_m, p_m, ref, mod2, 1.0)
         X = np.array(out[0]).ravel()
         cfg = int(round(float(out[1])))
         states.append(X)
@@ -151,9 +152,27 @@ def test_no_valve_move_while_the_estimate_is_invalid(rig, law, step):
     assert np.all(cfg == law.paper.safe)
 
 
+def test_no_fallback_move_while_the_estimate_is_invalid(rig, law, step):
+    """The observer diverged (a failed pressure reading) while the valves are off the paper's
+    pipe: they go back to it on a valid estimate only."""
+    S, _ = _simulate(rig, law, step, 2000, f=4.5)
+    X = S[-1].copy()
+    assert X[LAYOUT.index("paper_pipe")] == 1  # the paper's choice above f_tr: wide
+    X[LAYOUT.index("cmd")] = X[LAYOUT.index("prev")] = 0.0  # the valves on the narrow pipe
+    X[LAYOUT.index("since")] = 1e3
+    X[LAYOUT.index("tokens")] = law.d.burst
+    mod2 = law.paper.coefficient_vector()
+    ref = [0.0, rig.static_gauge_pressure]
+    nan = float("nan")
+    for valid, expected in ((0.0, 0), (1.0, 1)):
+        st, cfg, diag = step(X, 4.5, valid, 0.0, nan, ref, mod2, 1.0)
+        assert float(diag[0]) == 0.0  # diverged: the paper law acts
+        assert int(cfg) == expected, valid
+
+
 def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
     rig = rig.with_controller(allow_closed=True)  # the third configuration, all valves shut
-    sc = load_scenario("models/scenarios/fig8.toml")
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     cc = rig.file.controller
     t = run_closed(rig, ex, sc.file.loop.measured, False, law="transient")
@@ -174,7 +193,7 @@ def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
 def test_unknown_laws_and_options_are_refused(rig):
     with pytest.raises(ValueError, match="unknown law"):
         loop_law(rig, 1000.0, "fuzzy")
-    sc = load_scenario("models/scenarios/fig8.toml")
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
     with pytest.raises(ModelFileError, match="no law named"):
         expand_modes(rig, sc, ["adaptive:fuzzy"])
     with pytest.raises(ModelFileError, match="law"):

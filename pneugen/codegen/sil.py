@@ -44,7 +44,7 @@ class CController:
                                        C.POINTER(C.c_double)]
         L.pneugen_sil_loop.argtypes = [C.c_int, _D, _D, _D, _D, C.c_int, C.c_double, C.c_int,
                                        C.c_double, C.c_double, C.c_int, C.c_int, _D,
-                                       C.c_double, _D, C.c_int, _I, _D, _D, _I, _I, _D]
+                                       C.c_double, _D, C.c_int, _I, _D, _D, _I, _I, _D, _I]
         L.pneugen_sil_init_counts.argtypes = [C.c_int, C.c_int, C.c_int, C.POINTER(C.c_double),
                                               C.POINTER(C.c_double)]
         L.pneugen_model_sha256.restype = C.c_char_p
@@ -113,15 +113,17 @@ class CController:
         x, f = np.empty(n), np.empty(n)
         v, p = np.empty(n, np.int32), np.empty(n, np.int32)
         Cr = np.empty(n)
+        healthy = np.empty(n, np.int32)
         s = rig.file.sensors
         t0 = time.perf_counter()
         self.lib.pneugen_sil_loop(n, xi, y, yd, noise, int(measured == "response"),
                                   float(s.lvdt_range), int(s.lvdt_bits),
                                   float(rig.file.rig.atmospheric_pressure),
                                   float(s.pressure_range), int(s.pressure_bits), len(rig.pipes),
-                                  Cp, float(rate), opening, delay, line, x, f, v, p, Cr)
+                                  Cp, float(rate), opening, delay, line, x, f, v, p, Cr, healthy)
         secs = time.perf_counter() - t0
         r = LoopResult(mode=f"adaptive (C, {self.real})", t=ex.t, y=ex.y, x=x,
                        pressures=np.full((n, 2), math.nan), C_r=Cr, pipe=p.astype(int), f_hat=f,
                        valid=v.astype(bool), f_true=ex.f_true, seconds=secs)
+        r.healthy = healthy.astype(bool)
         return truncate_at_height_limit(rig, r)

@@ -41,6 +41,9 @@ class ControllerConfig:
     free_threshold: float = param("", in_range(0.0, 1.0), default=0.01,
                                   doc="transient law: free energy below this fraction of the "
                                       "forced response's is left to the target configuration")
+    significance: float = param("", nonnegative, default=10.0,
+                                doc="transient law: a move must gain this many times the free "
+                                    "energy of the observer's own state uncertainty")
     min_gap: float = param("s", nonnegative, default=0.02,
                            doc="transient law: shortest time between two valve moves")
     max_switch_rate: float = param("1/s", positive, default=4.0,

@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
-import numpy as np
 
 from ..estimators.windowed import CasadiOps
 from ..model.rigfile import Rig
@@ -27,7 +26,7 @@ class LoopLaw:
     valves: list  # per configuration
     restrictions: list
     safe: int
-    step: object  # (state SX list/vector, f, valid, x_meas, p_meas) -> (state_next SX, config SX)
+    step: object  # (state, f, valid, x_meas, p_meas) -> (state_next, config, healthy) (SX)
 
 
 def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
@@ -44,7 +43,7 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
 
         def step(cs, f, v, xm, pm):
             new, pipe = ctl.step([cs[0], cs[1]], f, v, CasadiOps)
-            return ca.vertcat(*new), pipe
+            return ca.vertcat(*new), pipe, 1.0
 
         return LoopLaw("paper", ctl.initial_state(), [1 << k for k in range(len(rig.pipes))],
                        [p.restriction for p in rig.pipes], ctl.safe, step)
@@ -55,8 +54,8 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
     mod2 = ca.DM(SwitchingController(rig, cfg, sample_rate).coefficient_vector())
 
     def step_t(cs, f, v, xm, pm):
-        st, c, _ = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0)
-        return st, c
+        st, c, diag = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0)
+        return st, c, diag[0]
 
     return LoopLaw("transient", tl.initial_state(), [c.valves for c in tl.d.configs],
                    list(tl.restrictions()), tl.paper.safe, step_t)
@@ -72,7 +71,3 @@ def valve_targets(valves: list, config, n_pipes: int):
                 v = v + ca.if_else(config == k, 1.0, 0.0)
         out.append(v)
     return out
-
-
-def as_array(x) -> np.ndarray:
-    return np.array(x, float).ravel()

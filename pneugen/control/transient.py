@@ -45,6 +45,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.signal as ssig
 
+from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from .config import ControllerConfig
@@ -56,7 +57,6 @@ W_SCALE = 1e-3
 LYAP_SHIFT = 1e-3  # 1/s: A - shift I for the Lyapunov equation (the marginal total-mass mode)
 P0 = np.array([1.0, 1.0, 100.0, 100.0, 10.0, 10.0])  # initial covariance, scaled units^2
 NZ = 6  # observer state: xi (4) + w (2)
-NP = NZ * (NZ + 1) // 2
 
 
 def _tri_index():
@@ -197,6 +197,9 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
     sens = rig.file.sensors
     lsb_x = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
     lsb_p = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
+    # measurement noise: the LVDT's stated accuracy (or its quantisation), the pressure ADC's
+    # quantisation (its static accuracy is an offset, removed by the start-up reference);
+    # 1 Pa^2 keeps an ideal ADC (bits = 0) from a singular innovation covariance
     var_x = max(sens.lvdt_accuracy**2, lsb_x**2 / 12) / SCALE[0] ** 2
     var_p = max(lsb_p**2 / 12, 1.0) / SCALE[2] ** 2
     qx, qw = cfg.observer_model_noise, cfg.observer_excitation_noise
@@ -216,8 +219,6 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
 class StateLayout:
     """Positions in the law's state vector."""
 
-    n_paper: int = 2
-
     @property
     def names(self) -> list[str]:
         return ([f"z{i}" for i in range(NZ)] + [f"P{i}{j}" for i, j in _tri_index()]
@@ -236,7 +237,8 @@ LAYOUT = StateLayout()
 
 
 def _sel(idx, values):
-    """values[idx] for a symbolic integer idx (if_else chain; values: list of SX/numbers)."""
+    """values[idx] for a symbolic integer idx (if_else chain; values: numbers or SX of one
+    shape)."""
     out = values[-1]
     for k in range(len(values) - 2, -1, -1):
         out = ca.if_else(idx == k, values[k], out)
@@ -354,7 +356,7 @@ class TransientLaw:
         xi, w = zu[0:4], zu[4:6]
         # ---- 2. the paper's law: the target (and the fallback)
         pst, ppipe = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
-                                     _casadi_ops(), [mod2[i] for i in range(mod2.numel())])
+                                     CasadiOps, [mod2[i] for i in range(mod2.numel())])
         target = ppipe
         # ---- 3. forced responses and rotations
         th = omega * d.dt
@@ -379,8 +381,8 @@ class TransientLaw:
         Pwd = [ca.mtimes(Pi, w_d) for Pi in Pis]
         Pwh = [ca.mtimes(Pi, w_h) for Pi in Pis]
         # the state when a command issued now acts (nothing in flight: the current command)
-        xi_d = _sel_mat_sx(cmd, Pwd) + ca.mtimes(_sel_mat(cmd, d.Ed), xi - _sel_mat_sx(cmd, Pw))
-        ref_h = _sel_mat_sx(target, Pwh[:d.n_pipes])
+        xi_d = _sel(cmd, Pwd) + ca.mtimes(_sel_mat(cmd, d.Ed), xi - _sel(cmd, Pw))
+        ref_h = _sel(target, Pwh[:d.n_pipes])
         J = []
         for k in range(len(Pis)):
             e = Pwh[k] + ca.mtimes(ca.DM(d.Eh[k]), xi_d - Pwd[k]) - ref_h
@@ -395,17 +397,27 @@ class TransientLaw:
         x_re = _sel(target, [Pi[0, 0] for Pi in Pis[:d.n_pipes]])
         x_im = _sel(target, [Pi[0, 1] for Pi in Pis[:d.n_pipes]])
         E_f = 0.5 * ca.sumsqr(w) * (x_re * x_re + x_im * x_im) * P_t[0, 0]
-        small = J_stay < self.cfg.free_threshold * E_f
+        # what the observer cannot resolve: the free energy of its own state error,
+        # trace(P_t Cov(xi)); a move must gain more than `significance` times that
+        J_noise = sum(P_t[i, j] * Pu[i, j] for i in range(4) for j in range(4))
+        floor = self.cfg.significance * J_noise
+        small = J_stay < ca.fmax(self.cfg.free_threshold * E_f, floor)
+        gain = J_stay - J_best
         want_t = ca.if_else(small, target,
-                            ca.if_else(J_best < (1 - self.cfg.band) * J_stay, best, cmd))
+                            ca.if_else(ca.logic_and(gain > self.cfg.band * J_stay, gain > floor),
+                                       best, cmd))
         want = ca.if_else(healthy, want_t, target)
         tokens = ca.fmin(g["tokens"] + d.token_rate, d.burst)
         # a move away from the target keeps a token to come back with
         need = ca.if_else(want == target, 1.0, 2.0)
         free = ca.logic_and(since >= d.gap, tokens >= need)
         gate = ca.logic_and(ca.logic_and(valid > 0.5, ready > 0.5), free)
-        # the paper's fallback obeys its own dwell and validity; only the rate limit is shared
-        gate = ca.if_else(healthy, gate, free)
+        # the fallback to the paper's pipe: also only on a valid estimate, except out of the
+        # all-shut state (never left shut on an observer that cannot be trusted)
+        shut = cmd >= d.n_pipes
+        gate = ca.if_else(healthy, gate,
+                          ca.logic_and(free, ca.logic_or(ca.logic_and(valid > 0.5, ready > 0.5),
+                                                         shut)))
         switch = ca.logic_and(gate, want != cmd)
         cmd_n = ca.if_else(switch, want, cmd)
         prev_n = ca.if_else(switch, cmd, g["prev"])
@@ -413,7 +425,7 @@ class TransientLaw:
         tokens_n = ca.if_else(switch, tokens - 1.0, tokens)
         applied = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
         # ---- 4. observer prediction to the next sample under the configuration that acts
-        Pi_a = _sel_mat_sx(applied, Pis)
+        Pi_a = _sel(applied, Pis)
         Ad_a = _sel_mat(applied, d.Ad)
         R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
         G = ca.mtimes(Pi_a, R) - ca.mtimes(Ad_a, Pi_a)
@@ -436,23 +448,5 @@ class TransientLaw:
                            ["state", "f_hat", "valid", "x_meas", "p_meas", "ref", "mod2", "ready"],
                            ["state_next", "config", "diag"])
 
-    def valves(self, config: int) -> int:
-        return self.d.configs[int(config)].valves
-
     def restrictions(self) -> np.ndarray:
         return np.array([c.C_r for c in self.d.configs])
-
-
-def _sel_mat_sx(idx, mats):
-    if len(mats) == 1:
-        return mats[0]
-    out = mats[-1]
-    for k in range(len(mats) - 2, -1, -1):
-        out = ca.if_else(idx == k, mats[k], out)
-    return out
-
-
-def _casadi_ops():
-    from ..estimators.windowed import CasadiOps
-
-    return CasadiOps

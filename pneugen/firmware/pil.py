@@ -36,7 +36,8 @@ PIL_HELLO, PIL_REPORT, PIL_WATCHDOG, PIL_FATAL = 0x4C454850, 0x50455250, 0x47445
 STOP, HANG, TIGHT_DEADLINE, CPU_FAULT = 1, 2, 4, 8
 HELLO = struct.Struct("<9I64s64s")
 REPORT = struct.Struct("<IffBBBBIII")
-SAMPLE = struct.Struct("<IiiIi")
+SAMPLE = struct.Struct("<IiiIi")  # seq, lvdt, pressure, flags, measured (protocol 2)
+PIL_VERSION = 2  # firmware/src/pil_protocol.h
 BOOT_TIMEOUT = 30.0
 SPIN = 0.002
 STEP_TIMEOUT = 10.0
@@ -181,6 +182,9 @@ class PilSession:
             raise PilError(f"expected the firmware's HELLO, got frame type 0x{typ:x}")
         v = HELLO.unpack(self._read(HELLO.size, timeout))
         h = Hello(*v[:9], v[9].decode(errors="replace"), v[10].decode(errors="replace"))
+        if h.version != PIL_VERSION:
+            raise PilError(f"the firmware speaks PIL protocol {h.version}, this host {PIL_VERSION}: "
+                           f"rebuild it (`pneugen firmware build`)")
         if h.counter_100_nops - h.counter_overhead != 100:
             raise PilError(f"instruction counter check failed: 100 nops read "
                            f"{h.counter_100_nops - h.counter_overhead} (QEMU without -icount?)")

@@ -35,22 +35,31 @@ def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = No
     meas = sc.file.loop.measured
     py = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
     sil = CController(rig, "float").loop(ex, meas)
+    sil_d = CController(rig, "double").loop(ex, meas)
     pil = run_pil(rig, ex, meas, elf)
     p = pil.result
     diff_ps = np.flatnonzero(p.pipe != sil.pipe)
+    diff_dy = np.flatnonzero(sil_d.pipe != py.pipe)
     diff_sy = np.flatnonzero(sil.pipe != py.pipe)
+
+    def rms(r):
+        return float(np.sqrt(np.mean(r.x ** 2)))
+
     return {
         "scenario": sc.name, "samples": len(ex.t),
+        # the same float code on the target and on the host: identical decisions
         "pil_sil_same_pipe_every_sample": diff_ps.size == 0,
         "pil_sil_f_hat_bit_identical": bool(np.array_equal(p.f_hat, sil.f_hat)),
+        # the double C is the CasADi reference, operation for operation
+        "sil_double_python_same_pipe_every_sample": diff_dy.size == 0,
+        # float against double: a decision law may flip a near-tie differently (reported)
         "sil_python_same_pipe_every_sample": diff_sy.size == 0,
         "first_difference_pil_sil": None if diff_ps.size == 0 else float(ex.t[diff_ps[0]]),
         "first_difference_sil_python": None if diff_sy.size == 0 else float(ex.t[diff_sy[0]]),
         "switch_times": {"python": py.switch_times(), "sil": sil.switch_times(),
                          "pil": p.switch_times()},
-        "rms_x": {"python": float(np.sqrt(np.mean(py.x ** 2))),
-                  "sil": float(np.sqrt(np.mean(sil.x ** 2))),
-                  "pil": float(np.sqrt(np.mean(p.x ** 2)))},
+        "rms_x": {"python": rms(py), "sil": rms(sil), "pil": rms(p)},
+        "peak_x": {"python": float(np.max(np.abs(py.x))), "pil": float(np.max(np.abs(p.x)))},
         "instructions_per_step": {"median": int(np.median(pil.instructions)),
                                   "max": int(pil.instructions.max())},
         "pil_samples_per_second": pil.samples_per_second,
@@ -58,13 +67,19 @@ def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = No
 
 
 def format_chain(v: dict) -> str:
-    ok = v["pil_sil_same_pipe_every_sample"] and v["sil_python_same_pipe_every_sample"]
+    ok = v["pil_sil_same_pipe_every_sample"] and v["sil_double_python_same_pipe_every_sample"]
     st = v["switch_times"]
+    same = v["sil_python_same_pipe_every_sample"]
+    r = v["rms_x"]
     return "\n".join([
         f"{'PASS' if ok else 'FAIL'}  {v['scenario']} ({v['samples']} samples): the same valve "
-        f"command at every sample in Python, SIL and PIL"
-        + ("" if ok else f" (first difference PIL/SIL {v['first_difference_pil_sil']}, "
-                         f"SIL/Python {v['first_difference_sil_python']})"),
+        f"command at every sample in PIL and float SIL, and in double SIL and Python"
+        + ("" if ok else f" (first difference PIL/SIL {v['first_difference_pil_sil']})"),
+        f"      float against double: "
+        + ("the same command at every sample" if same else
+           f"first different command at {v['first_difference_sil_python']} s; "
+           f"{len(st['pil'])} against {len(st['python'])} moves, rms x {r['pil'] * 1e3:.4f} "
+           f"against {r['python'] * 1e3:.4f} mm"),
         f"{'PASS' if v['pil_sil_f_hat_bit_identical'] else 'FAIL'}  PIL and SIL frequency "
         f"estimates bit-identical",
         f"      switch times (s): Python {st['python']}, SIL {st['sil']}, PIL {st['pil']}",

@@ -15,7 +15,6 @@ range stops at the end of that block with a message and keeps what it computed.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -49,6 +48,7 @@ class LoopResult:
     assumptions: AssumptionReport | None = None
     notes: list = field(default_factory=list)
     v: np.ndarray | None = None  # sprung-mass velocity, m/s
+    healthy: np.ndarray | None = None  # transient law: the observer is trusted (per sample)
 
     def states(self) -> np.ndarray:
         """(n, 4): x, v, p_s, p_r."""
@@ -97,7 +97,7 @@ def truncate_at_height_limit(rig: Rig, r: "LoopResult") -> "LoopResult":
     k, msg = height_violation(rig, r.t, r.x, r.y)
     if k is not None:
         r.stopped = msg
-        for name in ("t", "y", "x", "C_r", "pipe", "f_hat", "valid", "f_true"):
+        for name in ("t", "y", "x", "C_r", "pipe", "f_hat", "valid", "f_true", "healthy"):
             v = getattr(r, name)
             if v is not None:
                 setattr(r, name, v[:k])
@@ -132,7 +132,7 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
     openings (n_pipes)]
     inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
     outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
-    step start, v_k)
+    step start, v_k, the law's health (1 for the paper law))
     """
     dt = 1.0 / est.cfg.sample_rate
     pl = plant(rig, dt)
@@ -158,7 +158,7 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
         f_in, v_in = ftrue, ca.if_else(ftrue > 0.0, 1.0, 0.0)
     else:
         f_in, v_in = f_hat, valid
-    cs_next, config = law.step(cs, f_in, v_in, lvdt, p_meas)
+    cs_next, config, healthy = law.step(cs, f_in, v_in, lvdt, p_meas)
     # the valves act on the command `delay` samples old
     acting = line[0] if delay else config
     line_next = [line[i] for i in range(1, delay)] + [config] if delay else []
@@ -173,14 +173,14 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
     state_next = ca.vertcat(xi_next, *es_next, cs_next, *line_next, *op_next)
     f = ca.Function("pneugen_loop_step", [X, y0, yd0, y1, yd1, nz, ftrue],
                     [state_next, ca.vertcat(xi[0], xi[2], xi[3], f_hat, valid, acting, C_start,
-                                            xi[1])],
+                                            xi[1], healthy)],
                     ["state", "y0", "yd0", "y1", "yd1", "noise", "f_true"],
                     ["state_next", "out"])
     return f, nx
 
 
 def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
-    """m samples of the loop: (state, inputs (1 x m each)) -> (final state, outputs (8 x m))."""
+    """m samples of the loop: (state, inputs (1 x m each)) -> (final state, outputs (9 x m))."""
     F = f.mapaccum(m)
     ins = [ca.MX.sym("x0", nx)] + [ca.MX.sym(f"u{i}", 1, m) for i in range(6)]
     states, outs = F(*ins)
@@ -217,7 +217,7 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     pl = plant(rig, 1.0 / est.cfg.sample_rate)
     f, nx = closed_loop_step(rig, est, lw, measured, oracle, delay, cfg.valve_time)
     n = len(ex.t)
-    out = np.empty((8, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v
+    out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy
     state = _initial_loop_state(rig, est, lw, pl, delay)
     stopped = None
     blk = _block_function(f, nx, BLOCK)
@@ -247,7 +247,8 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
                      pressures=xi_all[sl, 2:4], C_r=outs["C0"][sl],
                      pipe=outs["pipe"][sl].astype(int), f_hat=outs["f_hat"][sl],
                      valid=outs["valid"][sl] > 0.5, f_true=ex.f_true[sl],
-                     seconds=time.perf_counter() - t0, stopped=stopped, v=xi_all[sl, 1])
+                     seconds=time.perf_counter() - t0, stopped=stopped, v=xi_all[sl, 1],
+                     healthy=out[8, sl] > 0.5)
     res.assumptions = assumption_monitor(rig, res.t, xi_all[sl], res.y, res.C_r,
                                          _diameters(rig, res.pipe))
     return res

@@ -28,11 +28,10 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 from ..errors import ModelFileError
 from ..model.rigfile import Rig
-from ..schema import build, in_range, nonnegative, one_of, param, positive
+from ..schema import build, nonnegative, one_of, param, positive
 
 KINDS = ("piecewise", "harmonic", "chirp", "csv", "road")
 ROAD_CLASSES = "ABCDEFGH"

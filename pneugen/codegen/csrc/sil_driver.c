@@ -64,12 +64,12 @@ static casadi_real pressure_adc(double p, double range, int bits) {
 /* closed loop: xi (4, in/out), excitation y, yd (n+1 samples: the last step needs y[n]),
  * measurement noise (n), per pipe C_r, the valve delay (samples; the delay line `line` holds
  * the commands in flight, in/out), per configuration the valve mask; outputs per sample x,
- * f_hat, valid, the configuration acting, C_r. */
+ * f_hat, valid, the configuration acting, C_r, the observer's health (transient law). */
 int pneugen_sil_loop(int n, double *xi, const double *y, const double *yd, const double *noise,
                      int measure_response, double lvdt_range, int lvdt_bits, double p_atm,
                      double p_range, int p_bits, int n_pipes, const double *C, double valve_rate,
                      double *opening, int delay, int *line, double *x_out, double *f_out,
-                     int *valid_out, int *pipe_out, double *C_out) {
+                     int *valid_out, int *pipe_out, double *C_out, int *healthy_out) {
   int k, j, acting;
   double xn[4], Cs, Ce, op_next[32];
   const double *arg[7];
@@ -104,6 +104,7 @@ int pneugen_sil_loop(int n, double *xi, const double *y, const double *yd, const
     f_out[k] = (double)o.f_hat;
     valid_out[k] = o.valid;
     pipe_out[k] = acting;
+    healthy_out[k] = o.healthy;
     C_out[k] = Cs;
     arg[0] = xi;
     arg[1] = &y[k];
