@@ -166,8 +166,8 @@ PHASE_LOCKED = (
     "all-shut state to hold the spring stiff over part of the cycle) can push the response below "
     "the fixed point, but only when a valve acts within about 1-2 ms (a small fraction of the "
     "cycle at 2-10 Hz: 100-500 ms); with the rig's 10 ms valves each move lands 4-36 degrees of "
-    "phase late at 1-10 Hz, and the rate limit (5 moves/s) forbids a pattern of several moves "
-    "per cycle. The transient law therefore treats transients only and follows the lower envelope "
+    "phase late at 1-10 Hz, and the rate limit (a few moves per second) forbids a pattern of "
+    "several moves per cycle. The transient law therefore treats transients only and follows the lower envelope "
     "of the two transmissibilities in steady state.")
 
 

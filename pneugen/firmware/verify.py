@@ -82,6 +82,9 @@ def format_chain(v: dict) -> str:
            f"against {r['python'] * 1e3:.4f} mm"),
         f"{'PASS' if v['pil_sil_f_hat_bit_identical'] else 'FAIL'}  PIL and SIL frequency "
         f"estimates bit-identical",
-        f"      switch times (s): Python {st['python']}, SIL {st['sil']}, PIL {st['pil']}",
+        f"      valve moves: Python {len(st['python'])}, SIL {len(st['sil'])}, PIL "
+        f"{len(st['pil'])}; the first at (s) " + ", ".join(
+            f"{k} {v[0] if v else '-'}" for k, v in (("Python", st["python"]), ("SIL", st["sil"]),
+                                                      ("PIL", st["pil"]))),
         f"      PIL: {v['pil_samples_per_second']:.0f} samples/s, instructions per step median "
         f"{v['instructions_per_step']['median']}, max {v['instructions_per_step']['max']}"])

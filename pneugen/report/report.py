@@ -171,19 +171,26 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
     table2 = _transients(doc, rig, out, loop, c5, claims)
     res["table2"] = table2
 
-    # ------------------------------------------------------------------ 6. code and firmware
-    doc.h(1, "6. The generated C and the rig firmware")
+    # ------------------------------------------------------------------ 6. valve laws
+    doc.h(1, "6. Valve laws: the paper's, the transient law, and every passive pipe")
+    if bench == "skip":
+        doc.p("Skipped (--bench skip): `pneugen bench laws`.")
+    else:
+        res["laws"] = _laws(doc, rig, log)
+
+    # ------------------------------------------------------------------ 7. code and firmware
+    doc.h(1, "7. The generated C and the rig firmware")
     res["firmware"] = _firmware(doc, rig, out, log)
 
     # ------------------------------------------------------------------ 7. errata and claims
-    doc.h(1, "7. Errata")
+    doc.h(1, "8. Errata")
     doc.p("Each defect of the printed equations and the test that proves it: docs/model.md "
           "(errata table). In short: Eq. (1) line 3 mixes orders (M x''' = f'); Eq. (13) has the "
           "wrong sign on 4 t y; Eq. (16) is second order (the chirp needs y'''); gas law and pipe "
           "flow need absolute pressure, the force gauge pressure; gamma is the polytropic index "
           "(1 here); 2 bar does not lift 115 kg; phi_3 means phi_2; Fig. 6's chirp sweeps "
           "0.08-0.32 Hz; the printed estimators integrate from t = 0 and drift.")
-    doc.h(1, "8. The paper's claims, one by one")
+    doc.h(1, "9. The paper's claims, one by one")
     doc.table(["claim", "verdict", "why (numbers from this run)"], [list(c) for c in claims])
     res["claims"] = [{"claim": a, "verdict": b, "why": c} for a, b, c in claims]
     res["seconds"] = time.perf_counter() - t_start
@@ -192,6 +199,28 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
     atomic_write(out / "report.html", lambda fh: fh.write(doc.html()), text=True)
     write_json(out / "report.json", res)
     return res
+
+
+def _laws(doc, rig: Rig, log) -> dict:
+    """Every law against every passive pipe and C_r,opt (`bench.laws`, without the delay sweep)."""
+    from ..bench.laws import PHASE_LOCKED, checks, compare
+
+    log("report: valve laws (5 scenarios x 2 dampings)")
+    rows = compare(rig)
+    doc.p(f"Estimator-driven, valves with a {rig.file.controller.valve_delay * 1e3:g} ms delay; "
+          "x after each scenario's settle time; zeta: structural damping of the soft "
+          "configuration, stated in the controller's model. The valve-delay sweep and its plot: "
+          "`pneugen bench laws`; the law: docs/laws.md.")
+    doc.table(["scenario", "zeta", "law / pipe", "rms x mm", "peak x mm", "moves/s",
+               "wrong-side s", "rms per segment mm"],
+              [[r["scenario"], f"{r['damping_ratio']:.2f}", r["mode"], f"{r['rms_mm']:.3f}",
+                f"{r['peak_mm']:.3f}", f"{r['switches_per_s']:.2f}",
+                "-" if r["wrong_side_s"] is None else f"{r['wrong_side_s']:.1f}",
+                " / ".join(f"{v:.2f}" for v in r["segments_mm"])] for r in rows])
+    lines = checks(rows)
+    doc.pre("\n".join(lines))
+    doc.p(PHASE_LOCKED)
+    return {"rows": rows, "checks": lines}
 
 
 def _firmware(doc, rig: Rig, out: Path, log) -> dict:
