@@ -10,7 +10,8 @@ import pytest
 
 from pneugen import signals as SG
 from pneugen.codegen import generate as G
-from pneugen.codegen.build import GENERATED_C, M4_FLAGS, WARN, m4_objects, tool
+from pneugen.codegen.build import GENERATED_C, m4_objects
+from pneugen.toolchain import M4_FLAGS, WARN, tool
 from pneugen.codegen.floatclean import _float_literal, float_clean, float_clean_problems
 from pneugen.codegen.sil import CController
 from pneugen.errors import ModelFileError

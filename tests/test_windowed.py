@@ -7,7 +7,7 @@ import pytest
 
 from pneugen import signals as SG
 from pneugen.errors import ModelFileError, SignalError
-from pneugen.estimators.config import EstimatorConfig
+from pneugen.config.estimator import EstimatorConfig
 from pneugen.estimators.windowed import WindowedEstimator, flop_count
 from pneugen.model.rigfile import parse_rig
 

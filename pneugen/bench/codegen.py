@@ -22,8 +22,8 @@ from pathlib import Path
 from ..budgets import GENERATE_SECONDS_MAX, SIL_SPEEDUP_MIN, verdict
 from ..codegen.cost import cost_report, format_report
 from ..model.rigfile import Rig
+from ..toolchain import GENERATED, SCENARIOS
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def generate_clean_seconds() -> float:
@@ -39,7 +39,7 @@ def generate_clean_seconds() -> float:
         return dt
 
 
-def sil_loop_speedup(rig: Rig, scenario: Path = ROOT / "models" / "scenarios" / "fig9.toml") -> dict:
+def sil_loop_speedup(rig: Rig, scenario: Path = SCENARIOS / "fig9.toml") -> dict:
     from ..codegen.sil import CController
     from ..sim.excitation import build_excitation
     from ..sim.scenario import load_scenario
@@ -57,7 +57,7 @@ def run(rig: Rig, out: Path | None = None) -> dict:
     res = {"cost": {}, "text": []}
     for kind in ("harmonic", "chirp"):
         r = rig if rig.estimator.kind == kind else rig.with_estimator(kind=kind)
-        gen = ROOT / "generated" if (r is rig and out is not None) else None
+        gen = GENERATED if (r is rig and out is not None) else None
         rep = cost_report(r, gen, timing=(kind == rig.estimator.kind))
         res["cost"][kind] = rep
         res["text"].append(format_report(rep))

@@ -38,7 +38,7 @@ import numpy as np
 from .. import signals
 from ..estimators import growing
 from ..estimators.baselines import BASELINES, tradeoff_grid
-from ..estimators.config import EstimatorConfig
+from ..config.estimator import EstimatorConfig
 from ..estimators.kernels import design, functionals, scaled_moments, solve_window
 from ..estimators.windowed import WindowedEstimator, flop_count
 from . import metrics

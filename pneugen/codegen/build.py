@@ -15,37 +15,18 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
-import subprocess
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 
-from ..errors import PneugenError, ToolMissingError
+from ..errors import PneugenError
 from ..model.rigfile import Rig
-from .generate import API_DIR, DEFAULT_OUT, ROOT, CodegenConfig, emit
+from ..toolchain import API_DIR, BUILD, GENERATED, HOST_FLAGS, M4_FLAGS, WARN, run, tool
+from .generate import CodegenConfig, emit
 
 CSRC = Path(__file__).resolve().parent / "csrc"
-WARN = ["-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wfloat-conversion"]
-HOST_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", *WARN]
-M4_FLAGS = ["-mthumb", "-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 GENERATED_C = ("pneugen_estimator.c", "pneugen_controller.c", "pneugen_init.c")
-
-
-def tool(name: str, package: str) -> str:
-    path = shutil.which(name)
-    if path is None:
-        raise ToolMissingError(f"{name} not found: install the Debian package {package} "
-                               f"(sudo apt-get install -y {package})")
-    return path
-
-
-def run(cmd: list[str], what: str) -> str:
-    cp = subprocess.run(cmd, capture_output=True, text=True)
-    if cp.returncode != 0:
-        first = (cp.stderr or cp.stdout).strip().splitlines()
-        raise PneugenError(f"{what} failed: {first[0] if first else 'rc ' + str(cp.returncode)}")
-    return cp.stdout
 
 
 def plant_source(rig: Rig, out_dir: Path, dt: float) -> Path:
@@ -70,11 +51,11 @@ def _key(*parts) -> str:
     return h.hexdigest()[:16]
 
 
-def sil_library(rig: Rig, real: str = "float", gen_dir: Path = DEFAULT_OUT,
+def sil_library(rig: Rig, real: str = "float", gen_dir: Path = GENERATED,
                 cache: Path | None = None) -> Path:
     """Build (or reuse) the host SIL shared library; returns its path."""
     cc = tool("gcc", "gcc")
-    cache = Path(cache or ROOT / "build" / "sil")
+    cache = Path(cache or BUILD / "sil")
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp)
         if real == "float":

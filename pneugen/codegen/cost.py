@@ -26,7 +26,8 @@ import numpy as np
 from ..errors import PneugenError
 from ..estimators.windowed import flop_count
 from ..model.rigfile import Rig
-from .build import API_DIR, CSRC, GENERATED_C, M4_FLAGS, WARN, run, tool
+from ..toolchain import API_DIR, M4_FLAGS, WARN, run, tool
+from .build import CSRC, GENERATED_C
 from .generate import emit, functions
 
 M4_SIZE_FLAGS = ["-std=c99", "-Os", "-fno-math-errno", "-ffunction-sections", "-fdata-sections"]

@@ -37,17 +37,13 @@ from ..estimators.windowed import WindowedEstimator
 from ..identify.mass import mod2_layout, static_reading_function
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
+from ..toolchain import GENERATED, PKG
 from .floatclean import float_clean, float_clean_problems, void_unused
 
-PKG = Path(__file__).resolve().parents[1]
-ROOT = PKG.parent
-DEFAULT_OUT = ROOT / "generated"
-API_DIR = ROOT / "firmware" / "api"
+DEFAULT_OUT = GENERATED
 # the sources whose change changes what is generated (their hash goes into pneugen_model.h)
-GENERATOR_SOURCES = ("model", "estimators", "control", "identify", "codegen/generate.py",
-                     "codegen/floatclean.py", "symbolic.py", "schema.py", "sim/sensors.py",
-                     "firmware/config.py")
-MIN_WINDOW_SAMPLES = 16
+GENERATOR_SOURCES = ("config", "model", "estimators", "control", "identify", "codegen/generate.py",
+                     "codegen/floatclean.py", "symbolic.py", "sim/sensors.py")
 
 
 @dataclass(frozen=True)
@@ -88,16 +84,10 @@ def validate(rig: Rig) -> None:
         raise ModelFileError(f"{rig.source}: [estimator] sample_rate = {cfg.sample_rate:g} Hz with "
                              f"window_max = {cfg.window_max:g} s: the window's sample counters "
                              f"would exceed 2^24, where float32 stops counting exactly")
-    if cfg.window_min * cfg.sample_rate < MIN_WINDOW_SAMPLES:
-        raise ModelFileError(f"{rig.source}: [estimator] sample_rate = {cfg.sample_rate:g} Hz "
-                             f"gives windows of {cfg.window_min * cfg.sample_rate:.0f} samples: "
-                             f"need >= {MIN_WINDOW_SAMPLES}")
     vals = rig.values()
     bad = [str(k) for k, v in vals.items() if not np.isfinite(v)]
     if bad:
         raise ModelFileError(f"{rig.source}: non-finite parameters: {', '.join(bad)}")
-    if len(rig.pipes) > 31:
-        raise ModelFileError(f"{rig.source}: {len(rig.pipes)} pipes: the valve mask holds 31")
     f = formulas(rig)  # also refuses a statically unstable spring
     if not np.isfinite(f.omega_tr):
         raise ModelFileError(f"{rig.source}: omega_tr is not finite")

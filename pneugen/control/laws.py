@@ -14,7 +14,7 @@ import casadi as ca
 
 from ..estimators.windowed import CasadiOps
 from ..model.rigfile import Rig
-from .config import ControllerConfig
+from ..config.controller import ControllerConfig
 from .switching import SwitchingController
 from .transient import TransientLaw
 

@@ -29,7 +29,7 @@ from ..estimators.kernels import NumpyOps
 from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
-from .config import ControllerConfig
+from ..config.controller import ControllerConfig
 
 
 def _poly(coeffs, x):

@@ -48,7 +48,7 @@ import scipy.signal as ssig
 from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
-from .config import ControllerConfig
+from ..config.controller import ControllerConfig
 from .switching import SwitchingController
 
 # state scaling: x (m), v (m/s), p_s (Pa), p_r (Pa) -> mm, cm/s, kPa, kPa; w (m) -> mm

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..errors import SignalError
 from .base import EstimateTrace
-from .config import EstimatorConfig
+from ..config.estimator import EstimatorConfig
 from .kernels import KernelDesign, NumpyOps, design, functionals, scaled_moments, solve_window
 
 TINY = 1e-30

@@ -21,12 +21,12 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..codegen.build import M4_FLAGS, WARN, run, tool
-from ..codegen.generate import API_DIR, DEFAULT_OUT, ROOT, check
+from ..codegen.generate import check
 from ..errors import ModelFileError, PneugenError
 from ..model.rigfile import Rig
+from ..toolchain import API_DIR, FIRMWARE_DIR, GENERATED, M4_FLAGS, WARN, run, tool
 
-FW_DIR = ROOT / "firmware"
+FW_DIR = FIRMWARE_DIR
 SRC = FW_DIR / "src"
 BUILD = FW_DIR / "build"
 LDSCRIPT = SRC / "stm32f405.ld"
@@ -49,7 +49,7 @@ class Image:
     model_sha256: str
 
 
-def generated_hash(gen_dir: Path = DEFAULT_OUT) -> str:
+def generated_hash(gen_dir: Path = GENERATED) -> str:
     """sha256 over the generated sources (file names and contents, sorted by name)."""
     h = hashlib.sha256()
     files = sorted(p for p in Path(gen_dir).iterdir() if p.suffix in (".c", ".h"))
@@ -77,11 +77,9 @@ def validate(rig: Rig) -> None:
         raise ModelFileError(f"{rig.source}: [firmware] startup_time = "
                              f"{rig.file.firmware.startup_time:g} s: {n} readings of "
                              f"{s.lvdt_bits} bits overflow float32's exact integers (2^24)")
-    if len(rig.pipes) > 8:
-        raise ModelFileError(f"{rig.source}: {len(rig.pipes)} pipes: the board drives 8 valves")
 
 
-def build_image(rig: Rig, kind: str, gen_dir: Path = DEFAULT_OUT, out_dir: Path = BUILD,
+def build_image(rig: Rig, kind: str, gen_dir: Path = GENERATED, out_dir: Path = BUILD,
                 check_generated: bool = True) -> Image:
     """Compile and link one image (kind "rig" or "pil") into out_dir (atomically)."""
     if kind not in HAL:
@@ -124,5 +122,5 @@ def build_image(rig: Rig, kind: str, gen_dir: Path = DEFAULT_OUT, out_dir: Path 
     return Image(kind, out_dir / elf.name, out_dir / mp.name, objs_final, usage, gsha, rig.sha256)
 
 
-def build_all(rig: Rig, gen_dir: Path = DEFAULT_OUT, out_dir: Path = BUILD) -> dict[str, Image]:
+def build_all(rig: Rig, gen_dir: Path = GENERATED, out_dir: Path = BUILD) -> dict[str, Image]:
     return {k: build_image(rig, k, gen_dir, out_dir) for k in ("rig", "pil")}

@@ -23,10 +23,9 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..codegen.build import tool
-from ..codegen.generate import DEFAULT_OUT
 from ..errors import PneugenError, ToolMissingError
 from ..model.rigfile import Rig
+from ..toolchain import GENERATED, tool
 from .build import BUILD, generated_hash
 
 FLASH = (0x08000000, 0x08000000 + 1024 * 1024)
@@ -148,7 +147,7 @@ def _check_attributes(e, elf: Path) -> None:
         raise ImageError(f"{elf}: not the hard-float ABI (-mfloat-abi=hard)")
 
 
-def check_image(elf: Path, rig: Rig, gen_dir: Path = DEFAULT_OUT) -> ImageInfo:
+def check_image(elf: Path, rig: Rig, gen_dir: Path = GENERATED) -> ImageInfo:
     info = read_image(elf)
     if info.build != "rig":
         raise ImageError(f"{elf}: a {info.build!r} image (semihosting, for QEMU): flash "
@@ -190,7 +189,7 @@ def validate_openocd_config(probe: str) -> None:
 
 
 def flash(elf: Path, rig: Rig, probe: str = "stlink", tool_name: str = "openocd",
-          gen_dir: Path = DEFAULT_OUT) -> str:
+          gen_dir: Path = GENERATED) -> str:
     """Check, then program and verify; returns what was done (one line)."""
     if tool_name not in ("openocd", "pyocd"):
         raise PneugenError(f"--tool {tool_name!r}: must be openocd or pyocd")

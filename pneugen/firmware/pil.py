@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.build import tool
+from ..toolchain import tool
 from ..errors import PneugenError
 from ..model.rigfile import Rig
 

@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 
 from ..budgets import FIRMWARE, instruction_budget
-from ..codegen.build import tool, run
 from ..codegen.cost import FORBIDDEN, binary_graph, worst_depth
-from ..codegen.generate import DEFAULT_OUT, ROOT, generate
+from ..codegen.generate import generate
 from ..errors import PneugenError
 from ..model.rigfile import Rig
+from ..toolchain import GENERATED, SCENARIOS, run, tool
 from .build import BUILD, build_image
 
 EXCEPTION_FRAME = 104 + 4
@@ -134,7 +134,7 @@ def instructions(rig: Rig, elf: Path, scenario: str) -> dict:
     from ..sim.scenario import load_scenario
     from .pil import run_pil
 
-    sc = load_scenario(ROOT / "models" / "scenarios" / f"{scenario}.toml")
+    sc = load_scenario(SCENARIOS / f"{scenario}.toml")
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     n = min(len(ex.t), int(EXCITATION_SECONDS * rig.estimator.sample_rate))
     ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
@@ -145,7 +145,7 @@ def instructions(rig: Rig, elf: Path, scenario: str) -> dict:
             "samples": int(n), "scenario": scenario, "pil_samples_per_second": pr.samples_per_second}
 
 
-def firmware_report(rig: Rig, build: Path = BUILD, gen_dir: Path = DEFAULT_OUT,
+def firmware_report(rig: Rig, build: Path = BUILD, gen_dir: Path = GENERATED,
                     with_chirp: bool = True) -> dict:
     imgs = {k: build_image(rig, k, gen_dir, build) for k in ("rig", "pil")}
     mem = {k: memory(i.elf) for k, i in imgs.items()}

@@ -1,20 +1,12 @@
-"""Rig model files (TOML, SI units): schema, loading, validation, and the loaded `Rig`.
+"""Rig model files (TOML, SI units): loading, validation, and the loaded `Rig`.
 
-    [rig]         M, z0, g, p_atm, n, mu, gas-pressure reading, optional stated static pressure
-    [air_spring]  A_s, lambda, V_s, kappa at z0 (or a measured curve), structural damping, range
-    [reservoir]   V_r
-    [[pipe]]      name, C_r (or diameter + length, Eq. 2)
-    [estimator]   the windowed algebraic frequency estimator (optional; defaults)
-    [controller]  the pipe-switching controller (optional; defaults)
-    [sensors]     LVDT and pressure sensor ranges, ADC bits, static accuracy (optional)
-    [firmware]    the rig controller's start-up, recovery and watchdog times (optional)
-
-Every value is checked on loading; a problem is one line naming the file, key, value and rule.
+The tables and their rules are `config.rig.RigFile` (the configuration floor). Every value is checked on loading; a problem is one line naming the file, key, value and rule.
 The static operating point comes from equilibrium: p_g = M g / A_s(z0).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import tomllib
 import warnings
@@ -24,12 +16,9 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
+from ..config.rig import RigFile
+from ..config.schema import build, replace_checked
 from ..errors import ModelFileError
-from ..control.config import ControllerConfig
-from ..estimators.config import EstimatorConfig
-from ..firmware.config import FirmwareConfig
-from ..sim.sensors import SensorsConfig
-from ..schema import build, in_range, nonempty, nonnegative, one_of, param, positive, strictly_increasing
 from . import symbols as S
 from .characteristic import LinearCharacteristic, PolynomialCharacteristic
 from .pipe import restriction_from_size
@@ -41,116 +30,6 @@ DEFAULT_HALF_RANGE = 0.025  # m: the paper's static test moves z0 +- 25 mm
 
 class RigFileWarning(UserWarning):
     """A rig file that loads but states something inconsistent (e.g. mass vs pressure)."""
-
-
-# ------------------------------------------------------------------------------------ the tables
-@dataclass(frozen=True)
-class RigTable:
-    sprung_mass: float = param("kg", positive, doc="M, sprung mass")
-    height: float = param("m", positive, doc="z0, static air-spring height")
-    gravity: float = param("m/s^2", positive, default=9.81, doc="g")
-    atmospheric_pressure: float = param("Pa", positive, default=101325.0, doc="p_atm")
-    temperature: float = param("K", positive, default=293.15, doc="air temperature")
-    polytropic_exponent: float = param("", in_range(1.0, 1.67), default=1.0,
-                                       doc="n: 1 = isothermal (the paper's gamma, ERRATA 5)")
-    air_viscosity: float = param("Pa s", positive, default=1.81e-5, doc="mu")
-    gas_pressure: str = param("", one_of("absolute", "gauge"), default="absolute",
-                              doc="pressure in gas law and pipe flow (ERRATA 4)")
-    static_gauge_pressure: float | None = param("Pa", positive, default=None,
-                                                doc="optional stated p_g; checked against M g / A_s")
-    name: str = param("", default="", doc="short rig name")
-    description: str = param("", default="", doc="free text")
-
-
-@dataclass(frozen=True)
-class MeasuredCurve:
-    height: tuple[float, ...] = param("m", nonempty, strictly_increasing, doc="z of each point")
-    area: tuple[float, ...] = param("m^2", nonempty, doc="A_s at each height")
-    volume: tuple[float, ...] = param("m^3", nonempty, doc="V_s at each height")
-    degree: int = param("", in_range(1, 5), default=3, doc="degree of the least-squares fit")
-
-    def check(self) -> str | None:
-        if not len(self.height) == len(self.area) == len(self.volume):
-            return "height, area and volume must have the same length"
-        if len(self.height) <= self.degree:
-            return f"needs more than degree = {self.degree} points (got {len(self.height)})"
-        return None
-
-
-@dataclass(frozen=True)
-class AirSpringTable:
-    effective_area: float | None = param("m^2", positive, default=None, doc="A_s at z0")
-    effective_area_slope: float | None = param("m", default=None, doc="lambda = dA_s/dz at z0")
-    volume: float | None = param("m^3", positive, default=None, doc="V_s at z0")
-    volume_slope: float | None = param("m^2", positive, default=None, doc="kappa = dV_s/dz at z0")
-    damping: float = param("N s/m", nonnegative, default=0.0,
-                           doc="structural damping of the bellows (0 = the paper's model)")
-    height_min: float | None = param("m", positive, default=None, doc="lowest valid z (z0 - 25 mm)")
-    height_max: float | None = param("m", positive, default=None, doc="highest valid z (z0 + 25 mm)")
-    measured: MeasuredCurve | None = param("", default=None, doc="measured A_s(z), V_s(z) table")
-
-    _LINEAR = ("effective_area", "effective_area_slope", "volume", "volume_slope")
-
-    def check(self) -> str | None:
-        given = [k for k in self._LINEAR if getattr(self, k) is not None]
-        if self.measured is None and len(given) != 4:
-            missing = [k for k in self._LINEAR if k not in given]
-            return "missing " + ", ".join(missing) + " (or give a [air_spring.measured] curve)"
-        if self.measured is not None and given:
-            return "give either " + ", ".join(given) + " or [air_spring.measured], not both"
-        return None
-
-
-@dataclass(frozen=True)
-class ReservoirTable:
-    volume: float = param("m^3", positive, doc="V_r")
-
-
-@dataclass(frozen=True)
-class PipeTable:
-    name: str = param("", nonempty, doc="pipe name, used in modes (passive:<name>)")
-    restriction: float | None = param("m^5/(N s)", positive, default=None, doc="C_r")
-    diameter: float | None = param("m", positive, default=None,
-                                   doc="D_p (with length for Eq. 2, or with restriction for the "
-                                       "Reynolds/Mach checks)")
-    length: float | None = param("m", positive, default=None, doc="l_p (with diameter, Eq. 2)")
-
-    def check(self) -> str | None:
-        given = (self.restriction is not None, self.diameter is not None, self.length is not None)
-        if all(given):
-            return (f"pipe {self.name!r}: restriction, diameter and length over-determine it "
-                    f"(Eq. 2): give two of them at most")
-        if self.restriction is None and not (given[1] and given[2]):
-            return f"pipe {self.name!r}: give restriction, or both diameter and length"
-        if self.restriction is not None and given[2]:
-            return f"pipe {self.name!r}: give restriction or diameter + length, not both"
-        return None
-
-
-@dataclass(frozen=True)
-class RigFile:
-    rig: RigTable = param("")
-    air_spring: AirSpringTable = param("")
-    reservoir: ReservoirTable = param("")
-    pipe: tuple[PipeTable, ...] = param("", nonempty, doc="one [[pipe]] table per pipe")
-    estimator: EstimatorConfig = param("", default=EstimatorConfig(),
-                                       doc="the frequency estimator (defaults if absent)")
-    controller: ControllerConfig = param("", default=ControllerConfig(),
-                                         doc="the switching controller (defaults if absent)")
-    firmware: FirmwareConfig = param("", default=FirmwareConfig(),
-                                     doc="the rig firmware (defaults if absent)")
-    sensors: SensorsConfig = param("", default=SensorsConfig(),
-                                   doc="LVDT and pressure sensor (defaults if absent)")
-
-    def check(self) -> str | None:
-        names = [p.name for p in self.pipe]
-        dup = sorted({n for n in names if names.count(n) > 1})
-        if dup:
-            return "pipe names must be unique (repeated: " + ", ".join(dup) + ")"
-        if self.controller.safe_pipe and self.controller.safe_pipe not in names:
-            return (f"[controller] safe_pipe = {self.controller.safe_pipe!r}: no such pipe "
-                    f"(pipes: {', '.join(names)})")
-        return None
 
 
 # --------------------------------------------------------------------------------- the loaded rig
@@ -218,33 +97,25 @@ class Rig:
         return vals
 
     def with_mass(self, mass: float) -> "Rig":
-        """The same rig carrying another sprung mass (operating point recomputed)."""
-        import dataclasses
-
-        rig = dataclasses.replace(self.file.rig, sprung_mass=mass, static_gauge_pressure=None)
+        """The same rig carrying another sprung mass (operating point recomputed), checked."""
+        rig = replace_checked(self.file.rig, "[rig]", self.source, sprung_mass=mass,
+                              static_gauge_pressure=None)
         return dataclasses.replace(self, file=dataclasses.replace(self.file, rig=rig))
 
     def with_controller(self, **changes) -> "Rig":
         """The same rig with other [controller] settings (e.g. law="paper"), checked."""
-        import dataclasses
-
-        from ..schema import check_fields
-
-        ctl = dataclasses.replace(self.file.controller, **changes)
-        problem = check_fields(ctl)
-        if problem:
-            raise ModelFileError(f"{self.source}: [controller] {problem}")
+        ctl = replace_checked(self.file.controller, "[controller]", self.source, **changes)
         return dataclasses.replace(self, file=dataclasses.replace(self.file, controller=ctl))
 
     def with_estimator(self, **changes) -> "Rig":
         """The same rig with other [estimator] settings (e.g. kind="chirp"), checked."""
-        import dataclasses
-
-        est = dataclasses.replace(self.file.estimator, **changes)
-        problem = est.check()
-        if problem:
-            raise ModelFileError(f"{self.source}: [estimator] {problem}")
+        est = replace_checked(self.file.estimator, "[estimator]", self.source, **changes)
         return dataclasses.replace(self, file=dataclasses.replace(self.file, estimator=est))
+
+    def with_damping(self, damping: float) -> "Rig":
+        """The same rig with another structural damping of the air spring (N s/m), checked."""
+        a = replace_checked(self.file.air_spring, "[air_spring]", self.source, damping=damping)
+        return dataclasses.replace(self, file=dataclasses.replace(self.file, air_spring=a))
 
 
 def _characteristic(f: RigFile, source: str):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.config import LAWS
+from ..config.controller import LAWS
 from ..control.switching import SwitchingController
 from ..errors import ModelFileError
 from ..model import numeric as N

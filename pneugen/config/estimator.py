@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..schema import in_range, one_of, param, positive
+from .schema import in_range, one_of, param, positive
 
 KINDS = ("harmonic", "chirp")
+MIN_WINDOW_SAMPLES = 16  # a window shorter than this is too short for the kernels' moments
 
 
 @dataclass(frozen=True)
@@ -53,10 +54,10 @@ class EstimatorConfig:
         if self.f_max > self.sample_rate / 4:
             return (f"f_max = {self.f_max:g} Hz is above sample_rate / 4 = "
                     f"{self.sample_rate / 4:g} Hz")
-        if self.window_min * self.sample_rate < 16:
+        if self.window_min * self.sample_rate < MIN_WINDOW_SAMPLES:
             return (f"window_min = {self.window_min:g} s is only "
                     f"{self.window_min * self.sample_rate:.0f} samples at {self.sample_rate:g} Hz "
-                    f"(need >= 16)")
+                    f"(need >= {MIN_WINDOW_SAMPLES})")
         if self.kind == "chirp" and self.order < 3:
             return "the chirp annihilator is third order: kernel_order must be >= 3"
         if self.n_equations < self.n_unknowns + 1:

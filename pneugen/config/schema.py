@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import re
 import types
 import typing
 from dataclasses import MISSING
 from typing import Any, Callable
 
-from .errors import ModelFileError
+from ..errors import ModelFileError
 
 Rule = Callable[[Any], "str | None"]
 
@@ -50,6 +51,13 @@ def below(limit: float) -> Rule:
     return rule
 
 
+def at_most(n: int) -> Rule:
+    def rule(v: Any) -> str | None:
+        return None if len(v) <= n else f"at most {n} entries (got {len(v)})"
+
+    return rule
+
+
 def nonempty(v: Any) -> str | None:
     return None if len(v) > 0 else "must not be empty"
 
@@ -73,6 +81,8 @@ def _fmt(v: Any) -> str:
         return repr(v)
     if isinstance(v, dict):
         return "{...}"
+    if isinstance(v, (list, tuple)) and (len(v) > 4 or any(isinstance(i, dict) for i in v)):
+        return f"[{len(v)} entries]"
     return str(v)
 
 
@@ -111,15 +121,15 @@ def _convert(tp: Any, value: Any, where: str, ctx: _Ctx) -> Any:
             return value
         return _convert(args[0], value, where, ctx)
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ctx.fail(where, value, f"must be a number (got {_typename(value)})")
         if not math.isfinite(value):
             raise ctx.fail(where, value, "must be finite")
         return float(value)
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ctx.fail(where, value, f"must be an integer (got {_typename(value)})")
-        return value
+        return int(value)
     if tp is bool:
         if not isinstance(value, bool):
             raise ctx.fail(where, value, f"must be true or false (got {_typename(value)})")
@@ -149,10 +159,7 @@ def _convert(tp: Any, value: Any, where: str, ctx: _Ctx) -> Any:
 def _build(cls: type, table: dict, where: str, ctx: _Ctx) -> Any:
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    for key in table:
-        if key not in fields:
-            known = ", ".join(sorted(fields))
-            raise ctx.fail(_key(where, key), table[key], f"unknown key (known keys: {known})")
+    _unknown(cls, where, table, ctx)
     kwargs = {}
     for name, f in fields.items():
         key_where = _key(where, name)
@@ -160,36 +167,38 @@ def _build(cls: type, table: dict, where: str, ctx: _Ctx) -> Any:
             if f.default is MISSING and f.default_factory is MISSING:
                 raise ctx.fail(key_where, MISSING, "missing (required)")
             continue
-        value = _convert(hints[name], table[name], key_where, ctx)
-        for rule in f.metadata.get("rules", ()):
-            if value is None:
-                break
-            msg = rule(value)
-            if msg:
-                unit = f.metadata.get("unit")
-                raise ctx.fail(key_where, table[name], msg + (f" ({unit})" if unit else ""))
-        kwargs[name] = value
-    obj = cls(**kwargs)
+        kwargs[name] = _field_value(f, hints[name], table[name], key_where, ctx)
+    return _checked(cls(**kwargs), where, ctx)
+
+
+def _unknown(cls: type, where: str, table: dict, ctx: _Ctx) -> None:
+    fields = {f.name for f in dataclasses.fields(cls) if f.init}
+    for key in table:
+        if key not in fields:
+            known = ", ".join(sorted(fields))
+            raise ctx.fail(_key(where, key), table[key], f"unknown key (known keys: {known})")
+
+
+def _field_value(f: dataclasses.Field, tp: Any, raw: Any, where: str, ctx: _Ctx) -> Any:
+    """`raw` converted to the field's type and checked against its rules."""
+    value = _convert(tp, raw, where, ctx)
+    for rule in f.metadata.get("rules", ()):
+        if value is None:
+            break
+        msg = rule(value)
+        if msg:
+            unit = f.metadata.get("unit")
+            raise ctx.fail(where, raw, msg + (f" ({unit})" if unit else ""))
+    return value
+
+
+def _checked(obj: Any, where: str, ctx: _Ctx) -> Any:
     check = getattr(obj, "check", None)
     if check is not None:
         msg = check()
         if msg:
             raise ctx.fail(where or "(file)", MISSING, msg)
     return obj
-
-
-def check_fields(obj: Any) -> str | None:
-    """The first rule an existing dataclass instance breaks ("name = value: why"), or None."""
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        for rule in f.metadata.get("rules", ()):
-            if value is None:
-                break
-            msg = rule(value)
-            if msg:
-                return f"{f.name} = {_fmt(value)}: {msg}"
-    check = getattr(obj, "check", None)
-    return check() if check is not None else None
 
 
 def _key(where: str, key: str) -> str:
@@ -199,6 +208,19 @@ def _key(where: str, key: str) -> str:
     if re.fullmatch(r"\[[\w.]+\]|\[\[\w+\]\] #\d+", where):
         return f"{where} {key}"
     return f"{where}.{key}"
+
+
+def replace_checked(obj: Any, where: str, source: str = "", **changes: Any) -> Any:
+    """A copy of the table `obj` with `changes`, each checked as if it had been read from the
+    file `source` at `where` (e.g. "[controller]"): an unknown key, a wrong type or a broken
+    rule raises the same one-line ModelFileError as loading would."""
+    ctx = _Ctx(source)
+    cls = type(obj)
+    _unknown(cls, where, changes, ctx)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    values = {k: _field_value(fields[k], hints[k], v, _key(where, k), ctx) for k, v in changes.items()}
+    return _checked(dataclasses.replace(obj, **values), where, ctx)
 
 
 def build(cls: type, table: dict, source: str = "", where: str = "") -> Any:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..schema import in_range, nonnegative, one_of, param, positive
+from .schema import in_range, nonnegative, one_of, param, positive
 
 LAWS = ("paper", "transient")
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..schema import in_range, param, positive
+from .schema import in_range, param, positive
 
 
 @dataclass(frozen=True)
