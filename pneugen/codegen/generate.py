@@ -43,7 +43,7 @@ from .floatclean import float_clean, float_clean_problems, void_unused
 DEFAULT_OUT = GENERATED
 # the sources whose change changes what is generated (their hash goes into pneugen_model.h)
 GENERATOR_SOURCES = ("config", "model", "estimators", "control", "identify", "codegen/generate.py",
-                     "codegen/floatclean.py", "symbolic.py", "sim/sensors.py")
+                     "codegen/floatclean.py", "symbolic.py")
 
 
 @dataclass(frozen=True)

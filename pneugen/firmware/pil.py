@@ -310,7 +310,7 @@ def run_pil(rig: Rig, ex, measured: str, elf: Path, static_reading=None,
     p_atm = rig.file.rig.atmospheric_pressure
     vt = cc.valve_time
     rate = 1.0 if vt <= 0 else min(1.0, 1.0 / (fs * vt))
-    # the ADC as `sim.sensors.lvdt_counts`, in scalar arithmetic (the same double operations)
+    # the ADC as `model.sensors.lvdt_counts`, in scalar arithmetic (the same double operations)
     lsb = 2 * s.lvdt_range / 2**s.lvdt_bits
     top = 2**s.lvdt_bits - 1
     # the plant step (`sim.plant`, a CasADi Function) evaluated in place through its buffer

@@ -22,7 +22,7 @@ reports the mass error and the resulting f_tr error; `report` writes everything 
 Sensor model (assumptions; the paper names the instruments only): the pressure gauge reads gauge
 pressure p + N(0, pressure_accuracy^2), clipped to 0..pressure_range and quantised to
 pressure_bits; the LVDT is centred at z0 and reads z - z0 + N(0, lvdt_accuracy^2), clipped to
-+-lvdt_range and quantised to lvdt_bits (`pneugen.sim.sensors.quantize`).
++-lvdt_range and quantised to lvdt_bits (`pneugen.model.sensors.quantize`).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from ..model import symbols as S
 from ..model.derivation import derive
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
-from ..sim.sensors import quantize
+from ..model.sensors import quantize
 from ..symbolic import sympy_to_casadi
 from ..util import atomic_write, write_json
 
@@ -846,7 +846,7 @@ def startup_counts(rig: Rig, p_gauge: float | None = None, x: float = 0.0,
     """What the firmware sums at power-on (`[firmware] startup_time`): n readings of the
     pressure sensor and the LVDT, as ADC counts, of the rig at rest (default: at its operating
     point, the LVDT at its zero). Returns (pressure_sum, lvdt_sum, n)."""
-    from ..sim.sensors import lvdt_counts, pressure_counts
+    from ..model.sensors import lvdt_counts, pressure_counts
 
     s = rig.file.sensors
     n = n or max(1, int(round(rig.file.firmware.startup_time * rig.estimator.sample_rate)))

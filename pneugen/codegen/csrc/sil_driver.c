@@ -40,7 +40,7 @@ int pneugen_sil_init_counts(int p_sum, int lvdt_sum, int n, double *mass, double
 }
 
 /* the LVDT's ADC as the firmware sees it: counts (the same formula as
- * pneugen.sim.sensors.lvdt_counts), then the firmware's conversion to metres */
+ * pneugen.model.sensors.lvdt_counts), then the firmware's conversion to metres */
 static casadi_real adc(double v, double range, int bits) {
   double lsb, q, top;
   if (bits <= 0) return (casadi_real)v;
