@@ -8,35 +8,35 @@ are `SignalError`s naming the file, the line and the rule.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
 from .errors import SignalError
-from .util import atomic_write
+from .util import atomic_write, read_input
 
 UNIFORM_TOLERANCE = 1e-3  # a time step may differ from the median step by this fraction
+MAX_SIGNAL_BYTES = 256 * 2**20  # a signal file larger than this is refused unread
 
 
 def read_signal(path: str | Path, min_samples: int = 2) -> tuple[np.ndarray, np.ndarray, float]:
     """(t, y, fs) from a CSV with columns t (s) and y (m)."""
     p = Path(path)
+    raw = read_input(p, MAX_SIGNAL_BYTES, "signal file", SignalError)
     try:
-        fh = open(p, newline="")
-    except FileNotFoundError:
-        raise SignalError(f"signal file not found: {p}") from None
-    except IsADirectoryError:
-        raise SignalError(f"signal file is a directory: {p}") from None
-    with fh:
-        try:
-            rows = list(csv.reader(fh))
-        except (csv.Error, UnicodeDecodeError) as e:
-            raise SignalError(f"{p}: not a readable CSV file ({e})") from None
+        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
+    except (csv.Error, UnicodeDecodeError) as e:
+        raise SignalError(f"{p}: not a readable CSV file ({e})") from None
     rows = [r for r in rows if r and any(c.strip() for c in r)]
     if not rows:
         raise SignalError(f"{p}: empty file (expected a header with columns t,y)")
     header = [c.strip() for c in rows[0]]
+    repeated = sorted({c for c in header if header.count(c) > 1})
+    if repeated:
+        raise SignalError(f"{p}: column {', '.join(repeated)} appears more than once in the header "
+                          f"({','.join(header)})")
     missing = [c for c in ("t", "y") if c not in header]
     if missing:
         raise SignalError(f"{p}: missing column {', '.join(missing)} (header is {','.join(header)}; "

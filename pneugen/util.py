@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Callable
@@ -30,6 +31,43 @@ def atomic_write(path: Path, write: Callable, text: bool = False) -> Path:
             pass
         raise
     return path
+
+
+def read_input(path: str | Path, limit: int, what: str,
+               error: type[PneugenError] = PneugenError) -> bytes:
+    """The bytes of an input file, read only if it is a regular file of at most `limit` bytes
+    (a device such as /dev/zero, a FIFO or a huge file is refused before anything is read).
+    Errors are one line of class `error`, naming the file."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise error(f"{what} not found: {p}") from None
+    except OSError as e:
+        raise error(f"{what} {p}: cannot be read ({e.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{what} is a directory: {p}")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{what} {p}: not a regular file")
+    if st.st_size > limit:
+        raise error(f"{what} {p}: {st.st_size} bytes, more than the {limit} a {what} may have")
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as e:
+        raise error(f"{what} {p}: cannot be read ({e.strerror})") from None
+    if len(data) > limit:
+        raise error(f"{what} {p}: more than the {limit} bytes a {what} may have")
+    return data
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """True when the two paths name the same file (resolved, or the same inode)."""
+    pa, pb = Path(a), Path(b)
+    try:
+        return pa.resolve() == pb.resolve() or (pa.exists() and pb.exists() and pa.samefile(pb))
+    except OSError:
+        return False
 
 
 def write_json(path: Path, obj) -> Path:

@@ -45,15 +45,15 @@ def test_gauge_reading_sets_gas_pressure_to_gauge(model_text):
 
 
 @pytest.mark.parametrize("old,new,fragments", [
-    ("volume = 24.0e-3", "volume = -24.0e-3", ["[reservoir] volume = -0.024", "must be > 0"]),
-    ("sprung_mass = 115.0", "sprung_mass = 0.0", ["[rig] sprung_mass = 0.0", "must be > 0", "kg"]),
+    ("volume = 24.0e-3", "volume = -24.0e-3", ["[reservoir] volume = -0.024", "must be in [1e-05, 1]", "m^3"]),
+    ("sprung_mass = 115.0", "sprung_mass = 0.0", ["[rig] sprung_mass = 0.0", "must be in [0.1, 5000]", "kg"]),
     ("sprung_mass = 115.0", 'sprung_mass = "115"',
      ["[rig] sprung_mass = '115'", "must be a number (got string)"]),
     ("sprung_mass = 115.0", "sprung_mass = true", ["sprung_mass = True", "must be a number"]),
     ("sprung_mass = 115.0", "sprung_mass = 115.0\nsprung_mas = 110.0",
      ["[rig] sprung_mas = 110.0", "unknown key"]),
     ("[reservoir]", "[reservoirs]", ["[reservoirs]", "unknown key"]),
-    ("restriction = 1.0e-5", "restriction = -1.0e-5", ["[[pipe]] #2 restriction = -1e-05", "> 0"]),
+    ("restriction = 1.0e-5", "restriction = -1.0e-5", ["[[pipe]] #2 restriction = -1e-05", "must be in [1e-13, 0.01]"]),
     ('gas_pressure = "absolute"', 'gas_pressure = "relative"',
      ["gas_pressure = 'relative'", "must be one of 'absolute', 'gauge'"]),
     ("polytropic_exponent = 1.0", "polytropic_exponent = 2.5", ["polytropic_exponent = 2.5", "[1, 1.67]"]),
@@ -155,7 +155,7 @@ def test_measured_curve_must_cover_the_range(model_text):
 def test_cli_bad_model_is_one_line_and_nonzero(write_model, model_text):
     bad = write_model(_replace(model_text, "volume = 24.0e-3", "volume = -24.0e-3"))
     cp = run_cli("formulas", "--model", bad)
-    assert_one_line_error(cp, "[reservoir] volume = -0.024", "must be > 0", code=2)
+    assert_one_line_error(cp, "[reservoir] volume = -0.024", "must be in [1e-05, 1]", code=2)
     cp = run_cli("formulas", "--model", bad.parent / "missing.toml")
     assert_one_line_error(cp, "model file not found", code=2)
 

@@ -132,9 +132,19 @@ def test_paper_scenarios_load(rig):
 @pytest.mark.parametrize("body,fragment", [
     ('[excitation]\nkind = "square"\n', "must be one of"),
     ('[excitation]\nkind = "piecewise"\n[[excitation.segment]]\nduration = -1.0\namplitude = 1e-3\n'
-     'frequency = 2.0\n', "duration = -1.0: must be > 0"),
+     'frequency = 2.0\n', "duration = -1.0: must be in [0.001, 3600]"),
     ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 1.0\namplitude = 1e-3\n'
-     'frequency = 600.0\n', "above the Nyquist frequency"),
+     'frequency = 600.0\n', "frequency = 600.0: must be in [0.01, 100]"),
+    ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 1.0\namplitude = 1e-3\n'
+     'frequency = "f_tr*-1"\n', "must be a number (Hz)"),
+    ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 1.0\namplitude = 1e-3\n'
+     'frequency = "f_tr*1.2.3"\n', "must be a number (Hz)"),
+    ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 1.0\namplitude = 1e300\n'
+     'frequency = 2.0\n', "amplitude = 1e+300: must be in [1e-07, 0.1]"),
+    ('[excitation]\nkind = "harmonic"\nseed = -1\n[[excitation.segment]]\nduration = 1.0\n'
+     'amplitude = 1e-3\nfrequency = 2.0\n', "seed = -1: must be in [0, 4.29497e+09]"),
+    ('[excitation]\nkind = "road"\nroad_class = "C"\nspeed = 10.0\nduration = 1e9\n',
+     "duration = 1000000000.0: must be in [0.001, 3600]"),
     ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 1.0\namplitude = 1e-3\n'
      'frequency = "peak:medium"\n', "no pipe named 'medium'"),
     ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 1.0\namplitude = 1e-3\n'

@@ -42,9 +42,9 @@ def test_rig_with_refuses_in_the_file_style(rig, method, changes, fragments):
 
 
 def test_rig_with_mass_and_damping_are_checked(rig):
-    _raises(lambda: rig.with_mass(-3.0), "[rig] sprung_mass = -3.0", "must be > 0", "kg")
+    _raises(lambda: rig.with_mass(-3.0), "[rig] sprung_mass = -3.0", "must be in [0.1, 5000]", "kg")
     _raises(lambda: rig.with_mass("heavy"), "[rig] sprung_mass = 'heavy'", "must be a number")
-    _raises(lambda: rig.with_damping(-5.0), "[air_spring] damping = -5.0", "must be >= 0")
+    _raises(lambda: rig.with_damping(-5.0), "[air_spring] damping = -5.0", "must be in [0, 100000]")
     assert rig.with_mass(130.0).M == 130.0
     assert rig.with_damping(40.0).file.air_spring.damping == 40.0
 

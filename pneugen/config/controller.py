@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .schema import in_range, nonnegative, one_of, param, positive
+from .schema import in_range, one_of, optional_identifier, param
 
 LAWS = ("paper", "transient")
 
@@ -21,10 +21,11 @@ class ControllerConfig:
                      doc="valve law: 'paper' (Sec. 2.2) or 'transient' (control/transient.py)")
     hysteresis: float = param("", in_range(0.0, 0.5), default=0.03,
                               doc="relative frequency margin around a decision boundary")
-    min_dwell: float = param("s", nonnegative, default=0.5,
+    min_dwell: float = param("s", in_range(0, 60), default=0.5,
                              doc="paper law: shortest time between switches")
-    safe_pipe: str = param("", default="", doc="pipe at start-up ('' = lowest resonance peak)")
-    valve_time: float = param("s", nonnegative, default=0.0,
+    safe_pipe: str = param("", optional_identifier, default="",
+                           doc="pipe at start-up ('' = lowest resonance peak)")
+    valve_time: float = param("s", in_range(0, 1), default=0.0,
                               doc="valve travel: C_r ramps linearly over this time (0 = instant)")
     valve_delay: float = param("s", in_range(0.0, 0.1), default=0.010,
                                doc="valve response delay: a command acts this much later")
@@ -41,24 +42,24 @@ class ControllerConfig:
     free_threshold: float = param("", in_range(0.0, 1.0), default=0.01,
                                   doc="transient law: free energy below this fraction of the "
                                       "forced response's is left to the target configuration")
-    significance: float = param("", nonnegative, default=10.0,
+    significance: float = param("", in_range(0, 1e6), default=10.0,
                                 doc="transient law: a move must gain this many times the free "
                                     "energy of the observer's own state uncertainty")
-    min_gap: float = param("s", nonnegative, default=0.02,
+    min_gap: float = param("s", in_range(0, 10), default=0.02,
                            doc="transient law: shortest time between two valve moves")
-    max_switch_rate: float = param("1/s", positive, default=4.0,
+    max_switch_rate: float = param("1/s", in_range(0.01, 1000), default=4.0,
                                    doc="transient law: long-run average valve moves per second")
     switch_burst: float = param("", in_range(2.0, 100.0), default=20.0,
                                 doc="transient law: moves allowed in a burst (token bucket)")
-    observer_model_noise: float = param("", positive, default=1.0e-4,
+    observer_model_noise: float = param("", in_range(1e-12, 1e6), default=1.0e-4,
                                         doc="observer: plant process noise, scaled units^2/s")
-    observer_excitation_noise: float = param("", positive, default=1.0e-2,
+    observer_excitation_noise: float = param("", in_range(1e-12, 1e6), default=1.0e-2,
                                              doc="observer: excitation phasor drift, mm^2/s")
-    observer_nis_limit: float = param("", positive, default=30.0,
+    observer_nis_limit: float = param("", in_range(1, 1e6), default=30.0,
                                       doc="observer: filtered normalised innovation above this "
                                           "= diverged (fall back to the paper law)")
-    observer_nis_time: float = param("s", positive, default=0.1,
+    observer_nis_time: float = param("s", in_range(1e-3, 100), default=0.1,
                                      doc="observer: memory of the innovation filter")
-    observer_recover_time: float = param("s", nonnegative, default=0.2,
+    observer_recover_time: float = param("s", in_range(0, 60), default=0.2,
                                          doc="observer: healthy this long before the transient "
                                              "law takes over again")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .schema import in_range, one_of, param, positive
+from .schema import in_range, one_of, param
 
 KINDS = ("harmonic", "chirp")
 MIN_WINDOW_SAMPLES = 16  # a window shorter than this is too short for the kernels' moments
@@ -14,7 +14,8 @@ MIN_WINDOW_SAMPLES = 16  # a window shorter than this is too short for the kerne
 class EstimatorConfig:
     kind: str = param("", one_of(*KINDS), default="harmonic",
                       doc="signal model: piecewise harmonic (Eq. 11) or linear chirp (Eq. 14)")
-    sample_rate: float = param("Hz", positive, default=1000.0, doc="estimator sample rate")
+    sample_rate: float = param("Hz", in_range(50, 50000), default=1000.0,
+                              doc="estimator (and loop) sample rate")
     chains: int = param("", in_range(2, 8), default=4, doc="staggered windows (chains)")
     kernel_order: int | None = param("", in_range(2, 6), default=None,
                                      doc="kernels vanish to this order at the window ends (3)")
@@ -22,29 +23,33 @@ class EstimatorConfig:
                                   doc="kernels per window (default 2 harmonic, 4 chirp)")
     window_periods: float = param("", in_range(0.3, 5.0), default=1.2,
                                   doc="planned window length in periods of the estimate")
-    window_min: float = param("s", positive, default=0.08, doc="shortest planned window")
-    window_max: float = param("s", positive, default=2.0, doc="longest planned window")
-    window_initial: float = param("s", positive, default=0.6, doc="window before any estimate")
+    window_min: float = param("s", in_range(1e-3, 10), default=0.08, doc="shortest planned window")
+    window_max: float = param("s", in_range(1e-3, 60), default=2.0, doc="longest planned window")
+    window_initial: float = param("s", in_range(1e-3, 60), default=0.6,
+                                 doc="window before any estimate")
     min_periods: float = param("", in_range(0.1, 2.0), default=0.35,
                                doc="a window is used once it spans this many periods")
-    min_window: float = param("s", positive, default=0.05, doc="and is at least this long")
+    min_window: float = param("s", in_range(1e-3, 10), default=0.05, doc="and is at least this long")
     consistency_max: float = param("", in_range(1e-6, 0.5), default=0.01,
                                    doc="largest normalised LS residual of a usable window")
-    rate_time: float = param("s", positive, default=10.0,
+    rate_time: float = param("s", in_range(0.01, 1000), default=10.0,
                              doc="chirp: memory of the chirp-rate average (phi2)")
     weight_exponent: float = param("", in_range(0.0, 12.0), default=3.0,
                                    doc="usable chains are averaged with weights window^this")
     snr_min: float = param("dB", in_range(0.0, 60.0), default=10.0,
                            doc="a window's signal projection must exceed its expected noise "
                                "projection by this much (noise from second differences)")
-    noise_time: float = param("s", positive, default=0.2, doc="memory of the noise estimate")
+    noise_time: float = param("s", in_range(1e-3, 100), default=0.2,
+                             doc="memory of the noise estimate")
     stuck_samples: int = param("", in_range(0, 1000), default=8,
                                doc="this many identical consecutive samples (clipped, stuck or "
                                    "dead sensor) count as a fault; 0 disables")
     fault_holdoff: float = param("s", in_range(0.0, 10.0), default=0.25,
                                  doc="the estimate stays invalid this long after a fault")
-    f_min: float = param("Hz", positive, default=0.2, doc="lowest frequency reported valid")
-    f_max: float = param("Hz", positive, default=25.0, doc="highest frequency reported valid")
+    f_min: float = param("Hz", in_range(0.01, 100), default=0.2,
+                        doc="lowest frequency reported valid")
+    f_max: float = param("Hz", in_range(0.1, 1000), default=25.0,
+                        doc="highest frequency reported valid")
 
     def check(self) -> str | None:
         if not self.window_min <= self.window_initial <= self.window_max:

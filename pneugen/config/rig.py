@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from .controller import ControllerConfig
 from .estimator import EstimatorConfig
 from .firmware import FirmwareConfig
-from .schema import at_most, in_range, nonempty, nonnegative, one_of, param, positive, strictly_increasing
+from .schema import (at_most, each, identifier, optional_identifier, in_range, nonempty, one_of, param,
+                     strictly_increasing, text_line)
 from .sensors import SensorsConfig
 
 MAX_PIPES = 8  # the board's valve outputs (firmware/src/hal_stm32f4.c, README "Lab")
@@ -27,27 +28,31 @@ MAX_PIPES = 8  # the board's valve outputs (firmware/src/hal_stm32f4.c, README "
 
 @dataclass(frozen=True)
 class RigTable:
-    sprung_mass: float = param("kg", positive, doc="M, sprung mass")
-    height: float = param("m", positive, doc="z0, static air-spring height")
-    gravity: float = param("m/s^2", positive, default=9.81, doc="g")
-    atmospheric_pressure: float = param("Pa", positive, default=101325.0, doc="p_atm")
-    temperature: float = param("K", positive, default=293.15, doc="air temperature")
+    sprung_mass: float = param("kg", in_range(0.1, 5000), doc="M, sprung mass")
+    height: float = param("m", in_range(0.005, 2), doc="z0, static air-spring height")
+    gravity: float = param("m/s^2", in_range(1, 30), default=9.81, doc="g")
+    atmospheric_pressure: float = param("Pa", in_range(5e4, 1.2e5), default=101325.0,
+                                       doc="p_atm")
+    temperature: float = param("K", in_range(200, 400), default=293.15, doc="air temperature")
     polytropic_exponent: float = param("", in_range(1.0, 1.67), default=1.0,
                                        doc="n: 1 = isothermal (the paper's gamma, ERRATA 5)")
-    air_viscosity: float = param("Pa s", positive, default=1.81e-5, doc="mu")
+    air_viscosity: float = param("Pa s", in_range(1e-6, 1e-4), default=1.81e-5, doc="mu")
     gas_pressure: str = param("", one_of("absolute", "gauge"), default="absolute",
                               doc="pressure in gas law and pipe flow (ERRATA 4)")
-    static_gauge_pressure: float | None = param("Pa", positive, default=None,
+    static_gauge_pressure: float | None = param("Pa", in_range(1e3, 2e6), default=None,
                                                 doc="optional stated p_g; checked against M g / A_s")
-    name: str = param("", default="", doc="short rig name")
-    description: str = param("", default="", doc="free text")
+    name: str = param("", optional_identifier, default="", doc="short rig name (in C: a name)")
+    description: str = param("", text_line(200), default="", doc="free text")
 
 
 @dataclass(frozen=True)
 class MeasuredCurve:
-    height: tuple[float, ...] = param("m", nonempty, strictly_increasing, doc="z of each point")
-    area: tuple[float, ...] = param("m^2", nonempty, doc="A_s at each height")
-    volume: tuple[float, ...] = param("m^3", nonempty, doc="V_s at each height")
+    height: tuple[float, ...] = param("m", nonempty, strictly_increasing, each(in_range(1e-3, 2)),
+                                      doc="z of each point")
+    area: tuple[float, ...] = param("m^2", nonempty, each(in_range(1e-5, 1)),
+                                    doc="A_s at each height")
+    volume: tuple[float, ...] = param("m^3", nonempty, each(in_range(1e-6, 1)),
+                                      doc="V_s at each height")
     degree: int = param("", in_range(1, 5), default=3, doc="degree of the least-squares fit")
 
     def check(self) -> str | None:
@@ -60,14 +65,18 @@ class MeasuredCurve:
 
 @dataclass(frozen=True)
 class AirSpringTable:
-    effective_area: float | None = param("m^2", positive, default=None, doc="A_s at z0")
-    effective_area_slope: float | None = param("m", default=None, doc="lambda = dA_s/dz at z0")
-    volume: float | None = param("m^3", positive, default=None, doc="V_s at z0")
-    volume_slope: float | None = param("m^2", positive, default=None, doc="kappa = dV_s/dz at z0")
-    damping: float = param("N s/m", nonnegative, default=0.0,
+    effective_area: float | None = param("m^2", in_range(1e-5, 1), default=None, doc="A_s at z0")
+    effective_area_slope: float | None = param("m", in_range(-1, 1), default=None,
+                                               doc="lambda = dA_s/dz at z0")
+    volume: float | None = param("m^3", in_range(1e-6, 1), default=None, doc="V_s at z0")
+    volume_slope: float | None = param("m^2", in_range(1e-5, 10), default=None,
+                                       doc="kappa = dV_s/dz at z0")
+    damping: float = param("N s/m", in_range(0, 1e5), default=0.0,
                            doc="structural damping of the bellows (0 = the paper's model)")
-    height_min: float | None = param("m", positive, default=None, doc="lowest valid z (z0 - 25 mm)")
-    height_max: float | None = param("m", positive, default=None, doc="highest valid z (z0 + 25 mm)")
+    height_min: float | None = param("m", in_range(1e-3, 2), default=None,
+                                     doc="lowest valid z (z0 - 25 mm)")
+    height_max: float | None = param("m", in_range(1e-3, 2), default=None,
+                                     doc="highest valid z (z0 + 25 mm)")
     measured: MeasuredCurve | None = param("", default=None, doc="measured A_s(z), V_s(z) table")
 
     _LINEAR = ("effective_area", "effective_area_slope", "volume", "volume_slope")
@@ -84,17 +93,18 @@ class AirSpringTable:
 
 @dataclass(frozen=True)
 class ReservoirTable:
-    volume: float = param("m^3", positive, doc="V_r")
+    volume: float = param("m^3", in_range(1e-5, 1), doc="V_r")
 
 
 @dataclass(frozen=True)
 class PipeTable:
-    name: str = param("", nonempty, doc="pipe name, used in modes (passive:<name>)")
-    restriction: float | None = param("m^5/(N s)", positive, default=None, doc="C_r")
-    diameter: float | None = param("m", positive, default=None,
+    name: str = param("", identifier, doc="pipe name: in modes (passive:<name>) and in C")
+    restriction: float | None = param("m^5/(N s)", in_range(1e-13, 1e-2), default=None, doc="C_r")
+    diameter: float | None = param("m", in_range(1e-4, 0.1), default=None,
                                    doc="D_p (with length for Eq. 2, or with restriction for the "
                                        "Reynolds/Mach checks)")
-    length: float | None = param("m", positive, default=None, doc="l_p (with diameter, Eq. 2)")
+    length: float | None = param("m", in_range(1e-3, 100), default=None,
+                                 doc="l_p (with diameter, Eq. 2)")
 
     def check(self) -> str | None:
         given = (self.restriction is not None, self.diameter is not None, self.length is not None)

@@ -7,7 +7,38 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .schema import nonnegative, one_of, param, positive
+import re
+
+from .schema import Rule, in_range, one_of, param
+
+MAX_DURATION = 3600.0  # s: one hour of rig time at most (memory and run time stay bounded)
+F_RANGE = (0.01, 100.0)  # Hz: any frequency a scenario names
+# a frequency by name: "peak:<pipe>" (that pipe's resonance) or "f_tr", times an optional factor
+FREQUENCY_NAME = re.compile(r"^\s*(peak:(?P<pipe>[A-Za-z][A-Za-z0-9_]{0,31})|f_tr)\s*"
+                            r"(\*\s*(?P<k>[0-9]+(\.[0-9]*)?([eE][+-]?[0-9]+)?))?\s*$")
+
+
+def _frequency(v) -> str | None:
+    if isinstance(v, str):
+        m = FREQUENCY_NAME.match(v)
+        if not m:
+            return "must be a number (Hz), 'peak:<pipe>', 'f_tr' or '<name>*<factor>'"
+        k = float(m.group("k") or 1.0)
+        return None if 0.05 <= k <= 20 else "the factor must be in [0.05, 20]"
+    return in_range(*F_RANGE)(v)
+
+
+frequency: Rule = _frequency
+frequency.text = (f"in [{F_RANGE[0]:g}, {F_RANGE[1]:g}] Hz, or 'peak:<pipe>', 'f_tr', "
+                  f"'<name>*<factor>' with factor in [0.05, 20]")
+
+
+def _loop_rate(v) -> str | None:
+    return None if v == 0 or 50 <= v <= 50000 else "must be 0 or in [50, 50000]"
+
+
+loop_rate: Rule = _loop_rate
+loop_rate.text = "0, or in [50, 50000]"
 
 KINDS = ("piecewise", "harmonic", "chirp", "csv", "road")
 ROAD_CLASSES = "ABCDEFGH"
@@ -15,27 +46,27 @@ ROAD_CLASSES = "ABCDEFGH"
 
 @dataclass(frozen=True)
 class Segment:
-    duration: float = param("s", positive)
-    amplitude: float = param("m", positive)
-    frequency: float | str = param("Hz", doc="Hz, or 'peak:<pipe>', 'f_tr', 'f_tr*<factor>'")
+    duration: float = param("s", in_range(1e-3, MAX_DURATION))
+    amplitude: float = param("m", in_range(1e-7, 0.1))
+    frequency: float | str = param("Hz", frequency, doc="Hz, or 'peak:<pipe>', 'f_tr', 'f_tr*<factor>'")
 
 
 @dataclass(frozen=True)
 class Excitation:
     kind: str = param("", one_of(*KINDS))
-    noise_variance: float = param("m^2", nonnegative, default=0.0)
-    seed: int = param("", default=1)
+    noise_variance: float = param("m^2", in_range(0, 1e-4), default=0.0)
+    seed: int = param("", in_range(0, 2**32 - 1), default=1)
     segment: tuple[Segment, ...] = param("", default=())
-    amplitude: float | None = param("m", positive, default=None)
-    f_start: float | None = param("Hz", positive, default=None)
-    f_end: float | None = param("Hz", positive, default=None)
-    duration: float | None = param("s", positive, default=None)
-    phase: float = param("rad", default=0.0)
+    amplitude: float | None = param("m", in_range(1e-7, 0.1), default=None)
+    f_start: float | None = param("Hz", in_range(*F_RANGE), default=None)
+    f_end: float | None = param("Hz", in_range(*F_RANGE), default=None)
+    duration: float | None = param("s", in_range(1e-3, MAX_DURATION), default=None)
+    phase: float = param("rad", in_range(-100, 100), default=0.0)
     path: str | None = param("", default=None)
     road_class: str | None = param("", one_of(*ROAD_CLASSES), default=None)
-    speed: float | None = param("m/s", positive, default=None)
-    f_low: float = param("Hz", positive, default=0.5)
-    f_high: float = param("Hz", positive, default=20.0)
+    speed: float | None = param("m/s", in_range(0.1, 100), default=None)
+    f_low: float = param("Hz", in_range(*F_RANGE), default=0.5)
+    f_high: float = param("Hz", in_range(*F_RANGE), default=20.0)
 
     def check(self) -> str | None:
         need = {"piecewise": ["segment"], "harmonic": ["segment"],
@@ -48,12 +79,16 @@ class Excitation:
             return "kind = 'harmonic' takes exactly one [[excitation.segment]]"
         if self.kind == "road" and not self.f_low < self.f_high:
             return "need f_low < f_high"
+        total = sum(s.duration for s in self.segment)
+        if total > MAX_DURATION:
+            return (f"the segments last {total:g} s in all: at most {MAX_DURATION:g} s "
+                    f"(one hour of rig time)")
         return None
 
 
 @dataclass(frozen=True)
 class Switch:
-    time: float = param("s", nonnegative)
+    time: float = param("s", in_range(0, MAX_DURATION))
     pipe: str = param("")
 
 
@@ -63,9 +98,9 @@ class Loop:
     modes: tuple[str, ...] = param("", default=())
     initial_pipe: str = param("", default="")
     switch: tuple[Switch, ...] = param("", default=())
-    settle_time: float = param("s", nonnegative, default=1.0,
+    settle_time: float = param("s", in_range(0, MAX_DURATION), default=1.0,
                                doc="rms and peak of x are taken after this time")
-    sample_rate: float = param("Hz", nonnegative, default=0.0,
+    sample_rate: float = param("Hz", loop_rate, default=0.0,
                                doc="the loop's sample rate this scenario was made for "
                                    "(0: the model file's [estimator] sample_rate)")
 

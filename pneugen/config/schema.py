@@ -22,49 +22,72 @@ Rule = Callable[[Any], "str | None"]
 
 
 # ---------------------------------------------------------------------------------------- rules
-def positive(v: Any) -> str | None:
-    return None if v > 0 else "must be > 0"
+# A rule is a callable value -> None (fine) or the reason it is refused ("must be ..."); its
+# `text` states the rule for the documentation of the tables (`config.doc`).
+IDENTIFIER = r"[A-Za-z][A-Za-z0-9_]{0,31}"  # every name that reaches C, a linker script or a mode
 
 
-def nonnegative(v: Any) -> str | None:
-    return None if v >= 0 else "must be >= 0"
+def _rule(text: str, ok: Callable[[Any], bool], why: str | None = None) -> Rule:
+    def rule(v: Any) -> str | None:
+        return None if ok(v) else (why or f"must be {text}")
+
+    rule.text = text
+    return rule
+
+
+positive = _rule("> 0", lambda v: v > 0)
+nonnegative = _rule(">= 0", lambda v: v >= 0)
+nonempty = _rule("not empty", lambda v: len(v) > 0, "must not be empty")
+strictly_increasing = _rule("strictly increasing", lambda v: all(b > a for a, b in zip(v, v[1:])))
+identifier = _rule(f"a name matching {IDENTIFIER}", lambda v: re.fullmatch(IDENTIFIER, v) is not None,
+                   f"must be a name of 1-32 letters, digits and _ starting with a letter "
+                   f"({IDENTIFIER})")
+
+optional_identifier = _rule(f"empty or a name matching {IDENTIFIER}",
+                            lambda v: v == "" or re.fullmatch(IDENTIFIER, v) is not None,
+                            f"must be empty or a name of 1-32 letters, digits and _ starting "
+                            f"with a letter ({IDENTIFIER})")
 
 
 def one_of(*choices: str) -> Rule:
-    def rule(v: Any) -> str | None:
-        return None if v in choices else "must be one of " + ", ".join(repr(c) for c in choices)
-
-    return rule
+    return _rule("one of " + ", ".join(repr(c) for c in choices), lambda v: v in choices)
 
 
 def in_range(lo: float, hi: float) -> Rule:
-    def rule(v: Any) -> str | None:
-        return None if lo <= v <= hi else f"must be in [{lo:g}, {hi:g}]"
-
-    return rule
+    """lo <= v <= hi."""
+    return _rule(f"in [{lo:g}, {hi:g}]", lambda v: lo <= v <= hi)
 
 
-def below(limit: float) -> Rule:
-    def rule(v: Any) -> str | None:
-        return None if v < limit else f"must be < {limit:g}"
-
-    return rule
+def above(lo: float, hi: float) -> Rule:
+    """lo < v <= hi (a positive quantity with a plausible top)."""
+    return _rule(f"in ({lo:g}, {hi:g}]", lambda v: lo < v <= hi)
 
 
 def at_most(n: int) -> Rule:
     def rule(v: Any) -> str | None:
         return None if len(v) <= n else f"at most {n} entries (got {len(v)})"
 
+    rule.text = f"at most {n} entries"
     return rule
 
 
-def nonempty(v: Any) -> str | None:
-    return None if len(v) > 0 else "must not be empty"
+def each(inner: Rule) -> Rule:
+    """`inner` for every element of an array."""
+    def rule(v: Any) -> str | None:
+        for i, x in enumerate(v):
+            msg = inner(x)
+            if msg:
+                return f"element {i} = {x!r}: {msg}"
+        return None
+
+    rule.text = f"each {inner.text}"
+    return rule
 
 
-def strictly_increasing(v: Any) -> str | None:
-    ok = all(b > a for a, b in zip(v, v[1:]))
-    return None if ok else "must be strictly increasing"
+def text_line(max_len: int) -> Rule:
+    """Free text on one line: printable, no control characters, at most max_len characters."""
+    return _rule(f"one printable line of at most {max_len} characters",
+                 lambda v: len(v) <= max_len and v.isprintable())
 
 
 # ---------------------------------------------------------------------------------------- fields
@@ -123,9 +146,14 @@ def _convert(tp: Any, value: Any, where: str, ctx: _Ctx) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ctx.fail(where, value, f"must be a number (got {_typename(value)})")
-        if not math.isfinite(value):
+        try:
+            f = float(value)
+        except OverflowError:
+            raise ctx.fail(where, "<a number of " + str(len(str(value))) + " digits>",
+                           "must be finite") from None
+        if not math.isfinite(f):
             raise ctx.fail(where, value, "must be finite")
-        return float(value)
+        return f
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ctx.fail(where, value, f"must be an integer (got {_typename(value)})")

@@ -19,6 +19,7 @@ import sympy as sp
 from ..config.rig import RigFile
 from ..config.schema import build, replace_checked
 from ..errors import ModelFileError
+from ..util import read_input
 from . import symbols as S
 from .characteristic import LinearCharacteristic, PolynomialCharacteristic
 from .pipe import restriction_from_size
@@ -26,6 +27,7 @@ from .pipe import restriction_from_size
 DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "nieto2011.toml"
 PRESSURE_TOLERANCE = 0.02  # a stated static pressure may differ from M g / A_s by this much
 DEFAULT_HALF_RANGE = 0.025  # m: the paper's static test moves z0 +- 25 mm
+MAX_MODEL_BYTES = 2**20  # a model file larger than this is refused unread
 
 
 class RigFileWarning(UserWarning):
@@ -178,12 +180,7 @@ def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> 
 def load_rig(path: str | Path | None = None) -> Rig:
     """Load and validate a rig model file (default: models/nieto2011.toml)."""
     p = Path(path) if path is not None else DEFAULT_MODEL
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise ModelFileError(f"model file not found: {p}") from None
-    except IsADirectoryError:
-        raise ModelFileError(f"model file is a directory: {p}") from None
+    raw = read_input(p, MAX_MODEL_BYTES, "model file", ModelFileError)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:

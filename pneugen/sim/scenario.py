@@ -23,16 +23,18 @@
 from __future__ import annotations
 
 import math
-import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config.scenario import ScenarioFile
+from ..config.scenario import FREQUENCY_NAME, ScenarioFile
 from ..config.schema import build
 from ..errors import ModelFileError
 from ..model import numeric as N
 from ..model.rigfile import Rig
+from ..util import read_input
+
+MAX_SCENARIO_BYTES = 2**20  # a scenario file larger than this is refused unread
 
 
 @dataclass(frozen=True)
@@ -49,11 +51,9 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     p = Path(path)
     try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise ModelFileError(f"scenario file not found: {p}") from None
-    except (IsADirectoryError, UnicodeDecodeError):
-        raise ModelFileError(f"{p}: not a readable scenario file") from None
+        text = read_input(p, MAX_SCENARIO_BYTES, "scenario file", ModelFileError).decode("utf-8")
+    except UnicodeDecodeError:
+        raise ModelFileError(f"{p}: not a UTF-8 text file") from None
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -63,14 +63,12 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 # ------------------------------------------------------------------ frequencies by name
-_FREQ = re.compile(r"^\s*(peak:(?P<pipe>[\w-]+)|f_tr)\s*(\*\s*(?P<k>[0-9.eE+-]+))?\s*$")
-
-
 def resolve_frequency(value: float | str, rig: Rig, where: str) -> float:
-    """A segment frequency: a number (Hz) or a name evaluated on the rig's derived model."""
+    """A segment frequency: a number (Hz) or a name evaluated on the rig's derived model
+    (the file's rule, `config.scenario.frequency`, has already checked its form)."""
     if isinstance(value, (int, float)):
         return float(value)
-    m = _FREQ.match(value)
+    m = FREQUENCY_NAME.match(value)
     if not m:
         raise ModelFileError(f"{where} = {value!r}: must be a number (Hz), 'peak:<pipe>', 'f_tr' "
                              f"or '<name>*<factor>'")
