@@ -97,3 +97,13 @@ def test_cli_unknown_mode_and_bad_model_key(write_model, model_text):
     bad = write_model(model_text.replace("[reservoir]", "[reservoir]\nvolumee = 1.0", 1))
     cp = run_cli("formulas", "--model", bad)
     assert_one_line_error(cp, "[reservoir] volumee", "unknown key", code=2)
+
+
+def test_the_key_reference_is_current():
+    from pathlib import Path
+
+    from pneugen.config.doc import reference_markdown
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "model-file.md"
+    assert doc.read_text() == reference_markdown(), \
+        "docs/model-file.md is stale: python -m pneugen.config.doc > docs/model-file.md"

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import re
 
-from .schema import Rule, in_range, one_of, param
+from .schema import Rule, identifier, in_range, one_of, optional_identifier, param, text_line
 
 MAX_DURATION = 3600.0  # s: one hour of rig time at most (memory and run time stay bounded)
 F_RANGE = (0.01, 100.0)  # Hz: any frequency a scenario names
@@ -46,27 +46,31 @@ ROAD_CLASSES = "ABCDEFGH"
 
 @dataclass(frozen=True)
 class Segment:
-    duration: float = param("s", in_range(1e-3, MAX_DURATION))
-    amplitude: float = param("m", in_range(1e-7, 0.1))
+    duration: float = param("s", in_range(1e-3, MAX_DURATION), doc="segment duration")
+    amplitude: float = param("m", in_range(1e-7, 0.1), doc="segment amplitude")
     frequency: float | str = param("Hz", frequency, doc="Hz, or 'peak:<pipe>', 'f_tr', 'f_tr*<factor>'")
 
 
 @dataclass(frozen=True)
 class Excitation:
-    kind: str = param("", one_of(*KINDS))
-    noise_variance: float = param("m^2", in_range(0, 1e-4), default=0.0)
-    seed: int = param("", in_range(0, 2**32 - 1), default=1)
+    kind: str = param("", one_of(*KINDS), doc="the excitation's signal model")
+    noise_variance: float = param("m^2", in_range(0, 1e-4), default=0.0,
+                                  doc="white noise added to the measured channel")
+    seed: int = param("", in_range(0, 2**32 - 1), default=1, doc="random generator seed")
     segment: tuple[Segment, ...] = param("", default=())
-    amplitude: float | None = param("m", in_range(1e-7, 0.1), default=None)
-    f_start: float | None = param("Hz", in_range(*F_RANGE), default=None)
-    f_end: float | None = param("Hz", in_range(*F_RANGE), default=None)
-    duration: float | None = param("s", in_range(1e-3, MAX_DURATION), default=None)
-    phase: float = param("rad", in_range(-100, 100), default=0.0)
-    path: str | None = param("", default=None)
-    road_class: str | None = param("", one_of(*ROAD_CLASSES), default=None)
-    speed: float | None = param("m/s", in_range(0.1, 100), default=None)
-    f_low: float = param("Hz", in_range(*F_RANGE), default=0.5)
-    f_high: float = param("Hz", in_range(*F_RANGE), default=20.0)
+    amplitude: float | None = param("m", in_range(1e-7, 0.1), default=None, doc="chirp amplitude")
+    f_start: float | None = param("Hz", in_range(*F_RANGE), default=None, doc="chirp start")
+    f_end: float | None = param("Hz", in_range(*F_RANGE), default=None, doc="chirp end")
+    duration: float | None = param("s", in_range(1e-3, MAX_DURATION), default=None,
+                                    doc="chirp or road duration")
+    phase: float = param("rad", in_range(-100, 100), default=0.0, doc="initial phase")
+    path: str | None = param("", default=None,
+                            doc="csv: signal file (columns t,y), relative to the scenario")
+    road_class: str | None = param("", one_of(*ROAD_CLASSES), default=None,
+                                  doc="road: ISO 8608 class")
+    speed: float | None = param("m/s", in_range(0.1, 100), default=None, doc="road: vehicle speed")
+    f_low: float = param("Hz", in_range(*F_RANGE), default=0.5, doc="road: lowest frequency")
+    f_high: float = param("Hz", in_range(*F_RANGE), default=20.0, doc="road: highest frequency")
 
     def check(self) -> str | None:
         need = {"piecewise": ["segment"], "harmonic": ["segment"],
@@ -88,15 +92,17 @@ class Excitation:
 
 @dataclass(frozen=True)
 class Switch:
-    time: float = param("s", in_range(0, MAX_DURATION))
-    pipe: str = param("")
+    time: float = param("s", in_range(0, MAX_DURATION), doc="when the valves switch")
+    pipe: str = param("", identifier, doc="the pipe opened then")
 
 
 @dataclass(frozen=True)
 class Loop:
-    measured: str = param("", one_of("response", "excitation"), default="response")
-    modes: tuple[str, ...] = param("", default=())
-    initial_pipe: str = param("", default="")
+    measured: str = param("", one_of("response", "excitation"), default="response",
+                          doc="the estimator's channel: the LVDT on the sprung mass, or y")
+    modes: tuple[str, ...] = param("", default=(), doc="modes run by default (see simulate)")
+    initial_pipe: str = param("", optional_identifier, default="",
+                              doc="scheduled/passive start ('' = the safe pipe)")
     switch: tuple[Switch, ...] = param("", default=())
     settle_time: float = param("s", in_range(0, MAX_DURATION), default=1.0,
                                doc="rms and peak of x are taken after this time")
@@ -109,5 +115,5 @@ class Loop:
 class ScenarioFile:
     excitation: Excitation = param("")
     loop: Loop = param("", default=Loop())
-    name: str = param("", default="")
-    description: str = param("", default="")
+    name: str = param("", text_line(64), default="", doc="scenario name (default: the file's)")
+    description: str = param("", text_line(200), default="", doc="free text")
