@@ -4,7 +4,7 @@ Road excitation (ISO 8608): the displacement PSD of road class k is
 G_d(n) = G_d(n0) (n / n0)^-2 with n0 = 0.1 cycles/m and G_d(n0) = 4^(k-1) x 16e-6 m^3 (class A:
 16e-6, B: 64e-6, ...; the geometric means of the classes). At speed v the temporal PSD is
 G(f) = G_d(f / v) / v; the profile is a sum of cosines with random phases on a fine frequency grid
-in [f_low, f_high] (the usual spectral representation). Such an input has no single frequency:
+in [f_low, f_high] (the usual spectral representation), evaluated by FFT (`road_profile`). Such an input has no single frequency:
 it shows how a strategy built on a harmonic model behaves outside its assumptions.
 """
 
@@ -43,6 +43,31 @@ def road_psd_coefficient(road_class: str) -> float:
     """G_d(n0) in m^3 for an ISO 8608 class (geometric mean of the class)."""
     k = "ABCDEFGH".index(road_class)
     return 16e-6 * 4.0**k
+
+
+def road_profile(road_class: str, speed: float, duration: float, f_low: float, f_high: float,
+                 fs: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """y(t), ydot(t) of an ISO 8608 road: sum_k a_k cos(w_k t + p_k) over f_k = f_low + k df,
+    a_k = sqrt(2 G(f_k) df), random phases p_k (the spectral representation).
+
+    Evaluated in O(n log n): with t_n = n / fs and L = fs / df samples per period of the grid,
+    sum_k a_k e^{i(w_k t_n + p_k)} = e^{i 2 pi f_low t_n} * L * ifft(a_k e^{i p_k}, L)[n mod L]
+    (exact where fs / df is an integer, as for every whole-millisecond duration at 1 kHz;
+    otherwise df is rounded so that it is: a grid finer by less than one part in L)."""
+    G0, n0 = road_psd_coefficient(road_class), 0.1
+    L = max(1, int(round(fs * max(duration, 10.0))))
+    df = fs / L
+    freqs = np.arange(f_low, f_high + df / 2, df)
+    G = G0 * (freqs / speed / n0) ** -2 / speed  # m^2/Hz
+    amp = np.sqrt(2 * G * df)
+    phases = rng.uniform(0, 2 * math.pi, len(freqs))
+    n = np.arange(len(SG.time_base(duration, fs)))
+    t = n / fs
+    carrier = np.exp(2j * math.pi * f_low * t)
+    c = amp * np.exp(1j * phases)
+    z = L * np.fft.ifft(c, L)[n % L] * carrier  # sum_k a_k e^{i(w_k t + p_k)}
+    zd = L * np.fft.ifft(c * 1j * 2 * math.pi * freqs, L)[n % L] * carrier
+    return z.real, zd.real
 
 
 def build_excitation(sc: Scenario, rig: Rig, fs: float) -> ExcitationSeries:
@@ -89,18 +114,7 @@ def _build_excitation(sc: Scenario, rig: Rig, fs: float) -> ExcitationSeries:
         f_true = np.full_like(t, np.nan)
     else:  # road
         t = SG.time_base(e.duration, fs)
-        G0, n0 = road_psd_coefficient(e.road_class), 0.1
-        df = 1.0 / max(e.duration, 10.0)
-        freqs = np.arange(e.f_low, e.f_high + df / 2, df)
-        G = G0 * (freqs / e.speed / n0) ** -2 / e.speed  # m^2/Hz
-        amp = np.sqrt(2 * G * df)
-        phases = rng.uniform(0, 2 * math.pi, len(freqs))
-        y = np.zeros_like(t)
-        yd = np.zeros_like(t)
-        for a, f, p in zip(amp, freqs, phases):
-            w = 2 * math.pi * f
-            y += a * np.cos(w * t + p)
-            yd -= a * w * np.sin(w * t + p)
+        y, yd = road_profile(e.road_class, e.speed, e.duration, e.f_low, e.f_high, fs, rng)
         f_true = np.full_like(t, np.nan)
         _check_rate(np.array([e.f_high]), fs, f"{src}: [excitation] f_high")
     _check_rate(f_true, fs, f"{src}: [excitation]")
