@@ -16,6 +16,7 @@ import warnings
 from pathlib import Path
 
 from .errors import PneugenError
+from .util import check_output
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -90,7 +91,6 @@ def cmd_verify_model(args) -> int:
 
 
 def cmd_estimate(args) -> int:
-    import dataclasses
     import math
 
     import numpy as np
@@ -99,7 +99,10 @@ def cmd_estimate(args) -> int:
     from .signal_io import read_signal, write_columns
 
     rig = _load(args)
-    cfg = rig.estimator if args.kind is None else dataclasses.replace(rig.estimator, kind=args.kind)
+    check_output(args.output, "--output", args.input, args.model, args.plot)
+    if args.plot:
+        check_output(args.plot, "--plot", args.input, args.model)
+    cfg = rig.estimator if args.kind is None else rig.with_estimator(kind=args.kind).estimator
     t, y, fs = read_signal(args.input, min_samples=2)
     est = WindowedEstimator(cfg, sample_rate=fs)  # the sample rate is the file's
     need = int(math.ceil(cfg.window_initial * fs))

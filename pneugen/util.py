@@ -70,5 +70,17 @@ def same_file(a: str | Path, b: str | Path) -> bool:
         return False
 
 
+def check_output(path: str | Path, what: str, *inputs: str | Path | None) -> Path:
+    """An output path that can be written without destroying anything: not a directory, and not
+    one of the command's inputs. Refused in one line (PneugenError, exit 2) before any work."""
+    p = Path(path)
+    if p.is_dir():
+        raise PneugenError(f"{what} {p} is a directory: give a file name")
+    for i in inputs:
+        if i is not None and same_file(p, i):
+            raise PneugenError(f"{what} {p} is the input file {i}: it would be overwritten")
+    return p
+
+
 def write_json(path: Path, obj) -> Path:
     return atomic_write(path, lambda fh: fh.write(json.dumps(obj, indent=2) + "\n"), text=True)

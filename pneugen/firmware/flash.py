@@ -19,6 +19,8 @@ built-in STM32F405/F407 target (it needs a CMSIS pack that cannot be downloaded 
 
 from __future__ import annotations
 
+import io
+import struct
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +28,7 @@ from pathlib import Path
 from ..errors import PneugenError, ToolMissingError
 from ..model.rigfile import Rig
 from ..toolchain import GENERATED, tool
+from ..util import read_input
 from .build import BUILD, generated_hash
 
 FLASH = (0x08000000, 0x08000000 + 1024 * 1024)
@@ -33,6 +36,7 @@ RAM = (0x20000000, 0x20000000 + 128 * 1024)
 PROBES = {"stlink": "interface/stlink.cfg", "cmsis-dap": "interface/cmsis-dap.cfg"}
 TARGET_CFG = "target/stm32f4x.cfg"
 ID_MAGIC = b"PNEUGEN-ID-1"
+MAX_IMAGE_BYTES = 16 * 2**20  # an image larger than this cannot be an STM32F4 firmware
 
 
 class ImageError(PneugenError):
@@ -56,74 +60,100 @@ def _cstr(b: bytes) -> str:
 
 
 def read_image(elf: Path) -> ImageInfo:
-    """Parse and check the image's structure (everything but the hashes)."""
+    """Parse and check the image's structure (everything but the hashes). A truncated or
+    corrupt file is an ImageError, whichever part of the ELF it breaks."""
     from elftools.common.exceptions import ELFError
     from elftools.elf.elffile import ELFFile
 
     elf = Path(elf)
     if not elf.is_file():
         raise ImageError(f"{elf}: no such image (run `pneugen firmware build`)")
+    data = read_input(elf, MAX_IMAGE_BYTES, "firmware image", ImageError)
     try:
-        fh = open(elf, "rb")
-        e = ELFFile(fh)
-    except ELFError as exc:
-        raise ImageError(f"{elf}: not an ELF file ({exc})") from None
-    with fh:
-        if e.elfclass != 32 or not e.little_endian:
-            raise ImageError(f"{elf}: ELF{e.elfclass} {'little' if e.little_endian else 'big'}-"
-                             "endian: the STM32F4 needs ELF32 little-endian")
-        if e["e_machine"] != "EM_ARM":
-            raise ImageError(f"{elf}: built for {e['e_machine']}, not ARM")
-        if e["e_type"] != "ET_EXEC":
-            raise ImageError(f"{elf}: {e['e_type']}: not an executable image")
-        _check_attributes(e, elf)
-        loads = []
-        for seg in e.iter_segments():
-            if seg["p_type"] != "PT_LOAD" or seg["p_memsz"] == 0:
-                continue
-            lo, fsz, msz = seg["p_paddr"], seg["p_filesz"], seg["p_memsz"]
-            if fsz and not (FLASH[0] <= lo and lo + fsz <= FLASH[1]):
-                raise ImageError(f"{elf}: a load segment at 0x{lo:08x} (+{fsz} B) lies outside the "
-                                 f"STM32F4's flash 0x{FLASH[0]:08x}-0x{FLASH[1]:08x}")
-            va = seg["p_vaddr"]
-            if not fsz and not (RAM[0] <= va and va + msz <= RAM[1]):
-                raise ImageError(f"{elf}: an uninitialised segment at 0x{va:08x} lies outside "
-                                 "the STM32F4's SRAM")
-            loads.append((lo, fsz, msz))
-        if not loads:
-            raise ImageError(f"{elf}: no load segment")
-        start = min(lo for lo, f, _ in loads if f)
-        if start != FLASH[0]:
-            raise ImageError(f"{elf}: the image starts at 0x{start:08x}: the vector table must "
-                             f"be at the start of flash (0x{FLASH[0]:08x})")
-        vt = e.get_section_by_name(".isr_vector")
-        if vt is None or vt["sh_addr"] != FLASH[0] or vt["sh_size"] < 8:
-            raise ImageError(f"{elf}: no vector table (.isr_vector) at 0x{FLASH[0]:08x}")
-        words = vt.data()
-        sp = int.from_bytes(words[0:4], "little")
-        rv = int.from_bytes(words[4:8], "little")
-        if not RAM[0] < sp <= RAM[1]:
-            raise ImageError(f"{elf}: initial stack pointer 0x{sp:08x} is not in SRAM")
-        if not rv & 1:
-            raise ImageError(f"{elf}: reset vector 0x{rv:08x} is not a Thumb address (bit 0 clear)")
-        if not FLASH[0] <= (rv & ~1) < FLASH[1]:
-            raise ImageError(f"{elf}: reset vector 0x{rv:08x} is not in flash")
-        st = e.get_section_by_name(".symtab")
-        if st is not None:
-            rh = [s for s in st.iter_symbols() if s.name == "Reset_Handler"]
-            if rh and (rh[0]["st_value"] & ~1) != (rv & ~1):
-                raise ImageError(f"{elf}: the reset vector 0x{rv:08x} is not Reset_Handler")
-        ids = e.get_section_by_name(".pneugen_id")
-        if ids is None:
-            raise ImageError(f"{elf}: no .pneugen_id section: not a pneugen firmware image")
-        d = ids.data()
-        if not d.startswith(ID_MAGIC):
-            raise ImageError(f"{elf}: the .pneugen_id section has no {ID_MAGIC.decode()} magic")
-        model, gen = _cstr(d[16:81]), _cstr(d[81:146])
-        build = _cstr(d[146:162])
-        off = 162 + (-162 % 4)
-        rate = int.from_bytes(d[off:off + 4], "little")
-        return ImageInfo(e["e_entry"], sp, rv, model, gen, build, rate, loads)
+        e = ELFFile(io.BytesIO(data))
+        return _structure(e, elf)
+    except ImageError:
+        raise
+    except (ELFError, struct.error, ValueError, KeyError, IndexError, TypeError,
+            AttributeError, UnicodeDecodeError, OverflowError) as exc:
+        raise ImageError(f"{elf}: not a readable ELF image (truncated or corrupt: "
+                         f"{type(exc).__name__}: {str(exc)[:80]})") from None
+
+
+def _structure(e, elf: Path) -> ImageInfo:
+    if e.elfclass != 32 or not e.little_endian:
+        raise ImageError(f"{elf}: ELF{e.elfclass} {'little' if e.little_endian else 'big'}-"
+                         "endian: the STM32F4 needs ELF32 little-endian")
+    if e["e_machine"] != "EM_ARM":
+        raise ImageError(f"{elf}: built for {e['e_machine']}, not ARM")
+    if e["e_type"] != "ET_EXEC":
+        raise ImageError(f"{elf}: {e['e_type']}: not an executable image")
+    _check_attributes(e, elf)
+    loads = _load_segments(e, elf)
+    sp, rv = _vector_table(e, elf)
+    model, gen, build, rate = _identity(e, elf)
+    return ImageInfo(e["e_entry"], sp, rv, model, gen, build, rate, loads)
+
+
+def _load_segments(e, elf: Path) -> list:
+    loads = []
+    for seg in e.iter_segments():
+        if seg["p_type"] != "PT_LOAD" or seg["p_memsz"] == 0:
+            continue
+        lo, fsz, msz = seg["p_paddr"], seg["p_filesz"], seg["p_memsz"]
+        if fsz and not (FLASH[0] <= lo and lo + fsz <= FLASH[1]):
+            raise ImageError(f"{elf}: a load segment at 0x{lo:08x} (+{fsz} B) lies outside the "
+                             f"STM32F4's flash 0x{FLASH[0]:08x}-0x{FLASH[1]:08x}")
+        va = seg["p_vaddr"]
+        if not fsz and not (RAM[0] <= va and va + msz <= RAM[1]):
+            raise ImageError(f"{elf}: an uninitialised segment at 0x{va:08x} lies outside "
+                             "the STM32F4's SRAM")
+        loads.append((lo, fsz, msz))
+    if not loads:
+        raise ImageError(f"{elf}: no load segment")
+    start = min((lo for lo, f, _ in loads if f), default=None)
+    if start != FLASH[0]:
+        raise ImageError(f"{elf}: the image starts at {start if start is None else hex(start)}: "
+                         f"the vector table must be at the start of flash (0x{FLASH[0]:08x})")
+    return loads
+
+
+def _vector_table(e, elf: Path) -> tuple[int, int]:
+    vt = e.get_section_by_name(".isr_vector")
+    if vt is None or vt["sh_addr"] != FLASH[0] or vt["sh_size"] < 8:
+        raise ImageError(f"{elf}: no vector table (.isr_vector) at 0x{FLASH[0]:08x}")
+    words = vt.data()
+    if len(words) < 8:
+        raise ImageError(f"{elf}: the vector table is truncated")
+    sp = int.from_bytes(words[0:4], "little")
+    rv = int.from_bytes(words[4:8], "little")
+    if not RAM[0] < sp <= RAM[1]:
+        raise ImageError(f"{elf}: initial stack pointer 0x{sp:08x} is not in SRAM")
+    if not rv & 1:
+        raise ImageError(f"{elf}: reset vector 0x{rv:08x} is not a Thumb address (bit 0 clear)")
+    if not FLASH[0] <= (rv & ~1) < FLASH[1]:
+        raise ImageError(f"{elf}: reset vector 0x{rv:08x} is not in flash")
+    st = e.get_section_by_name(".symtab")
+    if st is not None:
+        rh = [s for s in st.iter_symbols() if s.name == "Reset_Handler"]
+        if rh and (rh[0]["st_value"] & ~1) != (rv & ~1):
+            raise ImageError(f"{elf}: the reset vector 0x{rv:08x} is not Reset_Handler")
+    return sp, rv
+
+
+def _identity(e, elf: Path) -> tuple[str, str, str, int]:
+    ids = e.get_section_by_name(".pneugen_id")
+    if ids is None:
+        raise ImageError(f"{elf}: no .pneugen_id section: not a pneugen firmware image")
+    d = ids.data()
+    if not d.startswith(ID_MAGIC):
+        raise ImageError(f"{elf}: the .pneugen_id section has no {ID_MAGIC.decode()} magic")
+    off = 162 + (-162 % 4)
+    if len(d) < off + 4:
+        raise ImageError(f"{elf}: the .pneugen_id section is truncated")
+    model, gen = _cstr(d[16:81]), _cstr(d[81:146])
+    build = _cstr(d[146:162])
+    return model, gen, build, int.from_bytes(d[off:off + 4], "little")
 
 
 def _check_attributes(e, elf: Path) -> None:

@@ -1,0 +1,84 @@
+"""Hostile input (issue 12): every refusal clean (exit 2, one line), nothing destroyed."""
+
+import random
+import shutil
+from pathlib import Path
+
+import pytest
+
+from pneugen.errors import PneugenError
+
+from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
+
+
+def _elf():
+    p = ROOT / "firmware" / "build" / "pneugen-rig.elf"
+    if not p.is_file() or shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("no firmware image (needs arm-none-eabi-gcc: pneugen firmware build)")
+    return p
+
+
+def test_corrupt_and_truncated_images_are_refused_never_crash(tmp_path):
+    from pneugen.firmware.flash import ImageError, read_image
+
+    elf = _elf().read_bytes()
+    rng = random.Random(7)
+    refused = 0
+    for i in range(150):
+        d = bytearray(elf)
+        if i % 2:
+            d = d[:rng.randrange(0, len(d))]
+        else:
+            for _ in range(rng.randrange(1, 40)):
+                d[rng.randrange(0, 2048)] = rng.randrange(256)
+        p = tmp_path / "x.elf"
+        p.write_bytes(bytes(d))
+        try:
+            read_image(p)
+        except ImageError as e:
+            assert "\n" not in str(e)
+            refused += 1
+    assert refused >= 75  # every truncation is refused (a header bit flip may be harmless)
+
+
+@pytest.mark.parametrize("content", [b"", b"\x7fELF", b"\x7fELF\x01\x01\x01" + b"\0" * 40,
+                                     b"not an elf at all" * 10])
+def test_flash_refuses_garbage_in_one_line(tmp_path, content):
+    p = tmp_path / "bad.elf"
+    p.write_bytes(content)
+    cp = run_cli("flash", "--elf", p)
+    assert_one_line_error(cp, str(p), code=2)
+
+
+def test_flash_refuses_a_device(tmp_path):
+    cp = run_cli("flash", "--elf", "/dev/zero")
+    assert_one_line_error(cp, "/dev/zero", code=2)
+
+
+@pytest.mark.parametrize("path, fragment", [("/dev/zero", "not a regular file"),
+                                            ("/tmp", "is a directory")])
+def test_model_file_that_is_not_a_file(path, fragment):
+    assert_one_line_error(run_cli("formulas", "--model", path), fragment, code=2)
+
+
+def test_estimate_never_overwrites_its_input(tmp_path):
+    sig = tmp_path / "s.csv"
+    text = "t,y\n" + "".join(f"{k / 1000:.3f},0.0\n" for k in range(10))
+    sig.write_text(text)
+    cp = run_cli("estimate", "--kind", "harmonic", "--input", sig, "--output", sig)
+    assert_one_line_error(cp, "is the input file", code=2)
+    assert sig.read_text() == text
+    cp = run_cli("estimate", "--kind", "harmonic", "--input", sig, "--output", tmp_path)
+    assert_one_line_error(cp, "is a directory", code=2)
+
+
+def test_csv_with_a_repeated_column_is_refused(tmp_path):
+    sig = tmp_path / "s.csv"
+    sig.write_text("t,t,y\n0,0,0\n0.001,0.001,0\n")
+    cp = run_cli("estimate", "--kind", "harmonic", "--input", sig, "--output", tmp_path / "o.csv")
+    assert_one_line_error(cp, "column t appears more than once", code=2)
+
+
+def test_huge_integer_in_a_model_file(write_model, model_text):
+    p = write_model(model_text.replace("sprung_mass = 115.0", "sprung_mass = " + "9" * 400, 1))
+    assert_one_line_error(run_cli("formulas", "--model", p), "sprung_mass", "finite", code=2)
