@@ -103,12 +103,9 @@ def test_generation_refuses_bad_models_before_writing(tmp_path, model_text):
     out = tmp_path / "gen"
     out.mkdir()
     (out / "keep.txt").write_text("x")
-    too_fast = model_text.replace("sample_rate = 1000.0", "sample_rate = 5.0e6").replace(
-        "f_max = 25.0", "f_max = 25.0")
-    rig = parse_rig(too_fast, "fast.toml")
-    with pytest.raises(ModelFileError, match="2\\^24"):
-        G.generate(rig, out)
-    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    too_fast = model_text.replace("sample_rate = 1000.0", "sample_rate = 5.0e6")
+    with pytest.raises(ModelFileError, match="must be in \\[50, 50000\\]"):
+        parse_rig(too_fast, "fast.toml")  # (the float32 counters stay below 2^24 in the range)
     bad = tmp_path / "bad.toml"
     bad.write_text(model_text.replace('kind = "harmonic"', 'kind = "square"'))
     cp = run_cli("generate", "--model", bad, "--out", out)

@@ -213,7 +213,7 @@ def test_estimator_table_in_the_model_file():
     ("windows = 4", "unknown key"),
     ('kind = "chirp"\nkernel_order = 2', "third order"),
     ("chains = 1", "must be in [2, 8]"),
-    ("sample_rate = -5.0", "must be > 0"),
+    ("sample_rate = -5.0", "must be in [50, 50000]"),
 ])
 def test_bad_estimator_tables(extra, fragment):
     text = MODEL.read_text().split("[estimator]")[0] + "[estimator]\n" + extra + "\n"

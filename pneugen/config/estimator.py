@@ -50,6 +50,11 @@ class EstimatorConfig:
                         doc="lowest frequency reported valid")
     f_max: float = param("Hz", in_range(0.1, 1000), default=25.0,
                         doc="highest frequency reported valid")
+    sample_limit: float | None = param("m", in_range(1e-4, 10), default=None,
+                                       doc="a sample with |y| above this is implausible (a "
+                                           "fault), and so is a step between two samples "
+                                           "larger than a tone of this amplitude at f_max can "
+                                           "make (default: the [sensors] LVDT range)")
 
     def check(self) -> str | None:
         if not self.window_min <= self.window_initial <= self.window_max:

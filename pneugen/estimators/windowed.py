@@ -23,10 +23,13 @@ spans many. So:
   long (so low frequencies are found, and a wrong early estimate cannot trap the windows);
 - a window is usable only if its signal projection exceeds the noise's by snr_min (noise variance
   tracked from second differences), so pure noise is never reported as a frequency;
-- a non-finite sample (or |y| > 1e6), or a run of stuck_samples identical samples (clipping, a
-  stuck or dead sensor), is a fault: valid = 0 (and for fault_holdoff after it), the estimate is
-  held, every chain stops, and they restart staggered as at start-up, so the estimator recovers
-  one window after the fault ends.
+- an implausible sample is a fault: non-finite, |y| above sample_limit (the sensor's range), a
+  step from the previous sample larger than a full-range tone at f_max can make (SLEW_MARGIN x
+  2 pi f_max sample_limit / fs: random bits, jumps), or the last of stuck_samples identical
+  samples (clipping, a stuck or dead sensor). Then valid = 0 (and for fault_holdoff after it),
+  the estimate is held, every chain stops (the chirp's trend is forgotten), and they restart
+  staggered as at start-up, so the estimator recovers one window after the fault ends;
+- valid implies f_min <= f_hat <= f_max (the chirp's extrapolated trend is checked too).
 
 The step is written once, with backend-neutral operations, and run two ways: on numpy arrays
 (`run`, vectorised across runs and chains: the reference) and on CasADi SX (`step_function`, the
@@ -50,7 +53,8 @@ TINY = 1e-30
 BIG = 1e9  # counters saturate here (float32 keeps integers exact below 2^24 ~ 1.7e7... and
 # saturated counters only need to stay large)
 SPREAD = 0.05  # the trend line is used once the lags' weighted std exceeds 5 % of its memory
-Y_BIG = 1e6  # |y| above this (m) is treated as a fault, like NaN and inf
+Y_BIG = 1e6  # |y| above this (m) is a fault, like NaN and inf, when no sample_limit is given
+SLEW_MARGIN = 2.0  # a step between samples above SLEW_MARGIN x (2 pi f_max limit / fs) is a fault
 
 
 class CasadiOps:
@@ -87,7 +91,8 @@ class Layout:
     @property
     def global_fields(self) -> list[str]:
         g = ["since_reset", "since_fault", "since_valid", "f_out", "valid", "q_out",
-             "y1", "y2", "noise", "same"]  # last two samples, noise variance, flat-run length
+             "y1", "y2", "noise", "same", "primed"]  # last two samples, noise variance,
+        # flat-run length, a plausible sample seen (the step test needs a previous sample)
         if self.chirp:  # forgetting sums of the trend regression f(lag) = a + b lag
             g += ["S0", "S1", "S2", "Sf", "Sfl", "phi2_out"]
         return g
@@ -135,6 +140,10 @@ class WindowedEstimator:
         self.N_initial = float(math.floor(cfg.window_initial * fs + 0.5))
         self._noise_gain = 10 ** (cfg.snr_min / 10) * self.design.unknown_kernel_energy()
         self._holdoff = max(float(cfg.chains), math.floor(cfg.fault_holdoff * fs + 0.5))
+        limit = cfg.sample_limit
+        self._y_limit = Y_BIG if limit is None else float(limit)
+        # the largest step between two samples of a tone of amplitude `limit` at f_max
+        self._slew = None if limit is None else SLEW_MARGIN * 2 * math.pi * cfg.f_max * limit / fs
 
     # ------------------------------------------------------------------ the step (single source)
     def initial_state(self) -> list[float]:
@@ -186,18 +195,24 @@ class WindowedEstimator:
         cfg, fs = self.cfg, self.cfg.sample_rate
         # not NaN, inf or absurd: a comparison with NaN is false (CasADi folds y == y to true, so
         # that test would be lost in the generated code; never build with -ffast-math)
-        finite = ops.fabs(y) <= Y_BIG
+        finite = ops.fabs(y) <= self._y_limit
         yv = ops.where(finite, y, 0.0)
         g2 = dict(g)
         # identical consecutive samples: clipped, stuck or dead sensor
         g2["same"] = ops.where(ops.land(finite, yv == g["y1"]), g["same"] + 1.0, 0.0)
-        stuck = g2["same"] >= cfg.stuck_samples if cfg.stuck_samples > 0 else None
-        bad = ops.lnot(finite) if stuck is None else ops.lor(ops.lnot(finite), stuck)
+        bad = ops.lnot(finite)
+        if cfg.stuck_samples > 0:
+            bad = ops.lor(bad, g2["same"] >= cfg.stuck_samples)
+        if self._slew is not None:  # a step no plausible signal makes (random bits, jumps)
+            jump = ops.land(g["primed"] > 0.5, ops.fabs(yv - g["y1"]) > self._slew)
+            bad = ops.lor(bad, ops.land(finite, jump))
+        g2["primed"] = ops.fmax(g["primed"], ops.where(finite, 1.0, 0.0))
         # noise variance from second differences (a tone's own second difference is
         # (omega dt)^2 A, negligible at the estimator's frequencies), updated on good samples
         d2 = yv - 2.0 * g["y1"] + g["y2"]
         alpha = 1.0 / (cfg.noise_time * fs)
-        g2["noise"] = ops.where(finite, g["noise"] + alpha * (d2 * d2 * (1.0 / 6.0) - g["noise"]),
+        g2["noise"] = ops.where(ops.land(finite, ops.lnot(bad)),
+                                g["noise"] + alpha * (d2 * d2 * (1.0 / 6.0) - g["noise"]),
                                 g["noise"])
         g2["y2"] = ops.where(finite, g["y1"], g["y2"])
         g2["y1"] = ops.where(finite, yv, g["y1"])
@@ -262,12 +277,14 @@ class WindowedEstimator:
         W, Wf, Wq = 0.0, 0.0, 0.0
         for a, b, c in zip(ws, wfs, wqs):
             W, Wf, Wq = W + a, Wf + b, Wq + c
-        valid = ops.land(W > 0.0, g["since_fault"] >= self._holdoff)
+        cfg = self.cfg
         inv_W = 1.0 / ops.fmax(W, TINY)
         f_new = Wf * inv_W
         g2 = dict(g)
         if lay.chirp:
             f_new, phi2 = self._trend(g, g2, w0, f0, L0, f_new, ops)
+        in_band = ops.land(f_new >= cfg.f_min, f_new <= cfg.f_max)
+        valid = ops.land(ops.land(W > 0.0, g["since_fault"] >= self._holdoff), in_band)
         g2["f_out"] = ops.where(valid, f_new, g["f_out"])
         g2["valid"] = ops.where(valid, 1.0, 0.0)
         g2["since_valid"] = ops.where(valid, 0.0, ops.fmin(g["since_valid"] + 1.0, BIG))
@@ -297,8 +314,11 @@ class WindowedEstimator:
         cfg = self.cfg
         dt = 1.0 / cfg.sample_rate
         lam = 1.0 - dt / cfg.rate_time
+        # a fault (this sample) forgets the trend: no line through points from before it
+        keep = ops.where(g["since_fault"] >= 0.5, lam, 0.0)
         S0, S1, S2, Sf, Sfl = (g[k] for k in ("S0", "S1", "S2", "Sf", "Sfl"))
         # every past point is one sample older
+        lam = keep
         S2 = lam * (S2 + 2.0 * dt * S1 + dt * dt * S0)
         S1 = lam * (S1 + dt * S0)
         Sfl = lam * (Sfl + dt * Sf)

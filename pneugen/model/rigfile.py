@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
+from ..config.estimator import EstimatorConfig
 from ..config.rig import RigFile
 from ..config.schema import build, replace_checked
 from ..errors import ModelFileError
@@ -63,7 +64,11 @@ class Rig:
 
     @property
     def estimator(self) -> EstimatorConfig:
-        return self.file.estimator
+        """[estimator], its sample_limit defaulting to the LVDT's range ([sensors])."""
+        est = self.file.estimator
+        if est.sample_limit is None:
+            est = dataclasses.replace(est, sample_limit=self.file.sensors.lvdt_range)
+        return est
 
     @property
     def static_gauge_pressure(self) -> float:
