@@ -207,14 +207,3 @@ def build(cls: type, table: dict, source: str = "", where: str = "") -> Any:
     A dataclass may define `check(self) -> str | None` for rules that involve several keys.
     """
     return _build(cls, table, where, _Ctx(source))
-
-
-def describe(cls: type) -> list[tuple[str, str, str, str]]:
-    """(key, type, unit, doc) rows for documentation of a table."""
-    hints = typing.get_type_hints(cls)
-    rows = []
-    for f in dataclasses.fields(cls):
-        tp = hints[f.name]
-        rows.append((f.name, getattr(tp, "__name__", str(tp)), f.metadata.get("unit", ""),
-                     f.metadata.get("doc", "")))
-    return rows

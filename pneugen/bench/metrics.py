@@ -76,10 +76,5 @@ def wrong_side_time(t, f_hat, f_true, f_tr, t_from=0.0, t_to=None) -> float:
     return float(np.count_nonzero(wrong) * (t[1] - t[0]))
 
 
-def snr_db(amplitude: float, noise_variance: float) -> float:
-    """SNR of a tone: 10 log10(A^2 / (2 sigma^2))."""
-    return 10 * math.log10(amplitude**2 / (2 * noise_variance))
-
-
 def variance_for_snr(amplitude: float, snr: float) -> float:
     return amplitude**2 / (2 * 10 ** (snr / 10))

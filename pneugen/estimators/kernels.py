@@ -41,10 +41,6 @@ class KernelDesign:
     relations: tuple  # the derived relations used (for the record and the tests)
     ends: tuple = ()  # ends[eq][col] = (k(0), k(1)), exact (from the sympy kernels)
 
-    @property
-    def n_moments(self) -> int:
-        return max(len(k) for row in self.kernels for k in row)
-
     def unknown_kernel_energy(self) -> float:
         """sum over equations and unknowns of int_0^1 k(u)^2 du: white noise of variance s2 on
         n samples puts about s2 / n times this (x lambda^2) into the unknowns' functionals."""

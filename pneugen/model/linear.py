@@ -101,10 +101,6 @@ class StiffnessGroups:
     K_S: sp.Expr
     K: sp.Expr
 
-    def as_subs(self) -> dict:
-        return {S.K_AS: self.K_AS, S.K_VS: self.K_VS, S.K_VSR: self.K_VSR, S.W: self.W,
-                S.K_S: self.K_S, S.K: self.K}
-
 
 def stiffness_groups(lin: LinearModel) -> StiffnessGroups:
     """Read the paper's stiffness groups off the derived stiffness F/Z (no damping, c_s = 0).
