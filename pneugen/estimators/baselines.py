@@ -53,7 +53,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .base import EstimateTrace
 
@@ -648,6 +647,8 @@ class ZeroCrossing(_Baseline):
         before the flip (it is the wanted direction, since the signal went from beyond one
         threshold to beyond the other).
         """
+        from scipy.signal import lfilter  # heavy: loaded on first use
+
         n = y.size
         F = np.full(n, self.f_init)
         V = np.zeros(n, dtype=bool)

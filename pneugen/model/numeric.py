@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import functools
 
-import control
 import numpy as np
 import sympy as sp
 
@@ -77,6 +76,8 @@ def linear_matrices(rig: Rig, C_r: float) -> tuple[np.ndarray, np.ndarray]:
 
 def state_space(rig: Rig, C_r: float) -> control.StateSpace:
     """The linearised rig as a python-control system, input y, output x (derivative input removed)."""
+    import control  # python-control (with scipy.signal) is heavy: loaded on first use
+
     mats = [np.array(f(*_args(rig, C_r)), float) for f in _matrices()]
     return control.ss(*mats)
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
 import sympy as sp
 
@@ -86,6 +85,8 @@ def _slowest_mode(rig: Rig, C_r: float) -> tuple[float, float]:
 def _free_response(G: sp.Expr, rig: Rig, C_r: float, e0, e1, e2, t: np.ndarray,
                    printed: bool = False) -> np.ndarray:
     """x_t(t) from Eq. (20) (inverse Laplace by python-control's impulse response)."""
+    import control  # heavy (scipy.signal): loaded on first use
+
     vals = rig.values(C_r)
     Gn = G.subs(vals)
     a, _ = TR.ode_coefficients(Gn)
