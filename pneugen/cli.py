@@ -375,12 +375,21 @@ def cmd_all(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pneugen", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_parser_formulas, _parser_transmissibility, _parser_verify_model,
+                _parser_estimate, _parser_generate, _parser_simulate, _parser_bench,
+                _parser_firmware, _parser_pil, _parser_flash, _parser_report, _parser_all):
+        add(sub)
+    return ap
 
+
+def _parser_formulas(sub) -> None:
     p = sub.add_parser("formulas", help="print the rig's stiffnesses, omega_tr, T_tr, C_r,opt, peaks")
     _model_arg(p)
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=cmd_formulas)
 
+
+def _parser_transmissibility(sub) -> None:
     p = sub.add_parser("transmissibility", help="draw Fig. 2 (or Fig. 4a with --masses) + CSV")
     _model_arg(p)
     p.add_argument("--out", required=True, metavar="FIG.png", help="figure path (CSV beside it)")
@@ -390,12 +399,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--f-max", type=float, default=30.0, help="highest frequency, Hz")
     p.set_defaults(run=cmd_transmissibility)
 
+
+def _parser_verify_model(sub) -> None:
     p = sub.add_parser("verify-model", help="nonlinear model vs linear transmissibility (CVODES)")
     _model_arg(p)
     p.add_argument("--amplitude", type=float, default=1e-4, help="excitation amplitude, m")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_verify_model)
 
+
+def _parser_estimate(sub) -> None:
     p = sub.add_parser("estimate", help="estimate the excitation frequency of a signal CSV (t,y)")
     _model_arg(p)
     p.add_argument("--kind", choices=["harmonic", "chirp"], default=None,
@@ -406,6 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="EST.png", default=None, help="also draw the estimate")
     p.set_defaults(run=cmd_estimate)
 
+
+def _parser_generate(sub) -> None:
     p = sub.add_parser("generate", help="generate the controller's C sources (CasADi)")
     _model_arg(p)
     p.add_argument("--out", default=str(ROOT / "generated"), metavar="DIR")
@@ -413,6 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="regenerate into a temporary folder; exit 1 with a diff if DIR is stale")
     p.set_defaults(run=cmd_generate)
 
+
+def _parser_simulate(sub) -> None:
     p = sub.add_parser("simulate", help="run a scenario in the rig loop, every mode side by side")
     _model_arg(p)
     p.add_argument("--scenario", required=True, metavar="FILE", help="scenario TOML")
@@ -430,35 +447,45 @@ def build_parser() -> argparse.ArgumentParser:
                    help="structural damping as a fraction of critical on the soft configuration")
     p.set_defaults(run=cmd_simulate)
 
+
+def _bench_out_arg(b: argparse.ArgumentParser) -> None:
+    b.add_argument("--out", default=str(ROOT / "build" / "bench"), metavar="DIR")
+
+
+def _parser_bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks")
     bsub = p.add_subparsers(dest="bench_command", required=True, metavar="BENCH")
     b = bsub.add_parser("estimators", help="Monte Carlo of the estimators against baselines")
     b.add_argument("--runs", type=int, default=200, help="Monte Carlo runs per case")
     b.add_argument("--seed", type=int, default=2026)
     b.add_argument("--quick", action="store_true", help="a reduced run (about a minute)")
-    b.add_argument("--out", default=str(ROOT / "build" / "bench"), metavar="DIR")
+    _bench_out_arg(b)
     _model_arg(b)
     b.set_defaults(run=cmd_bench_estimators)
 
     b = bsub.add_parser("codegen", help="cost of the generated C: ops, work, bytes, instructions, time")
     _model_arg(b)
-    b.add_argument("--out", default=str(ROOT / "build" / "bench"), metavar="DIR")
+    _bench_out_arg(b)
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(run=cmd_bench_codegen)
+
     b = bsub.add_parser("laws", help="valve laws vs passive pipes and C_r,opt; valve-delay sweep")
     _model_arg(b)
-    b.add_argument("--out", default=str(ROOT / "build" / "bench"), metavar="DIR")
+    _bench_out_arg(b)
     b.add_argument("--no-sweep", action="store_true", help="skip the valve-delay sweep")
     b.set_defaults(run=cmd_bench_laws)
+
     b = bsub.add_parser("longrun", help="hours of mixed signal through the float and double C")
     _model_arg(b)
     b.add_argument("--hours", type=float, default=24.0)
     b.add_argument("--seed", type=int, default=2026)
     b.add_argument("--kind", choices=["harmonic", "chirp"], default=None)
-    b.add_argument("--out", default=str(ROOT / "build" / "bench"), metavar="DIR")
+    _bench_out_arg(b)
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(run=cmd_bench_longrun)
 
+
+def _parser_firmware(sub) -> None:
     p = sub.add_parser("firmware", help="the rig controller's firmware (STM32F405/F407)")
     fsub = p.add_subparsers(dest="firmware_command", required=True, metavar="ACTION")
     b = fsub.add_parser("build", help="firmware/build/pneugen-rig.elf and pneugen-pil.elf")
@@ -471,6 +498,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the chirp-mode build and its instruction count")
     b.set_defaults(run=cmd_firmware_report)
 
+
+def _parser_pil(sub) -> None:
     p = sub.add_parser("pil", help="processor-in-the-loop: the firmware in QEMU, the plant here")
     _model_arg(p)
     p.add_argument("--scenario", required=True, metavar="FILE", help="scenario TOML")
@@ -478,6 +507,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=cmd_pil)
 
+
+def _parser_flash(sub) -> None:
     p = sub.add_parser("flash", help="check the board image, then program it (openocd)")
     _model_arg(p)
     p.add_argument("--elf", default=None, metavar="ELF", help="default firmware/build/pneugen-rig.elf")
@@ -485,20 +516,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tool", choices=["openocd", "pyocd"], default="openocd")
     p.set_defaults(run=cmd_flash)
 
+
+def _report_out_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default=str(ROOT / "build" / "report"), metavar="DIR")
+
+
+def _parser_report(sub) -> None:
     p = sub.add_parser("report", help="the paper's figures, Table 2 and claims, regenerated")
     _model_arg(p)
-    p.add_argument("--out", default=str(ROOT / "build" / "report"), metavar="DIR")
+    _report_out_arg(p)
     p.add_argument("--bench", choices=["quick", "full", "skip"], default="quick",
                    help="estimator benchmark inside the report (default quick)")
     p.set_defaults(run=cmd_report)
 
+
+def _parser_all(sub) -> None:
     p = sub.add_parser("all", help="the main job: formulas, figures, checks, report")
     _model_arg(p)
-    p.add_argument("--out", default=str(ROOT / "build" / "report"), metavar="DIR")
+    _report_out_arg(p)
     p.add_argument("--bench", choices=["quick", "full", "skip"], default="quick")
     p.set_defaults(run=cmd_all)
-    return ap
-
 
 def _with_damping(rig, damping):
     from .sim.run import with_damping
