@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.build import sil_library
+from ..codegen.sil import CController
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
 
@@ -171,9 +173,6 @@ def _q(a, p):
 
 def run(rig: Rig, hours: float = 24.0, seed: int = 2026, out: Path | None = None,
         gen_dir: Path | None = None, progress=None, period: float = 3600.0) -> dict:
-    from ..codegen.build import sil_library
-    from ..codegen.sil import CController
-
     fs = rig.estimator.sample_rate
     lib = sil_library(rig, "float", gen_dir) if gen_dir is not None else None
     cf = CController(rig, "float", lib=lib)
@@ -202,57 +201,85 @@ def run(rig: Rig, hours: float = 24.0, seed: int = 2026, out: Path | None = None
         first = False
         c_seconds += rf.seconds + rd.seconds
         if acc is None:
-            acc = {k: [] for k in ("rel", "err", "err_d", "p_rel", "p_err")}
-            acc.update(nonfinite=0, fmax=0.0, vdiff=0, n=0, valid=0,
-                       probe_f=np.full(len(pnoise), np.nan))
-        both = rf.valid & rd.valid & steady
-        rel = np.abs(rf.f_hat - rd.f_hat) / np.abs(np.where(rd.f_hat == 0, 1, rd.f_hat))
-        acc["rel"].append(rel[both & (pidx < 0)].astype(np.float32))
-        acc["p_rel"].append(rel[both & (pidx >= 0)].astype(np.float32))
-        m, md = tone & rf.valid, tone & rd.valid
-        mp = m & (pidx >= 0)
-        acc["p_err"].append((np.abs(rf.f_hat[mp] - f_true[mp]) / f_true[mp]).astype(np.float32))
-        acc["err"].append((np.abs(rf.f_hat[m] - f_true[m]) / f_true[m]).astype(np.float32))
-        acc["err_d"].append((np.abs(rd.f_hat[md] - f_true[md]) / f_true[md]).astype(np.float32))
-        p = pidx >= 0
-        acc["probe_f"][pidx[p]] = np.where(rf.valid[p] & steady[p], rf.f_hat[p], np.nan)
-        acc["nonfinite"] += int(np.sum(~np.isfinite(rf.f_hat)) + np.sum(~np.isfinite(rf.quality))
-                                + np.sum(~np.isfinite(rd.f_hat)))
-        fin = rf.f_hat[np.isfinite(rf.f_hat)]
-        acc["fmax"] = max(acc["fmax"], float(np.max(np.abs(fin), initial=0.0)))
-        acc["vdiff"] += int(np.sum(rf.valid != rd.valid))
-        acc["valid"] += int(np.sum(rf.valid))
-        acc["n"] += n
+            acc = _period_accumulator(len(pnoise))
+        _accumulate(acc, rf, rd, f_true, steady, tone, pidx)
         if (k0 + n) % kp == 0 or k0 + n >= n_total:
-            cat = {k: np.concatenate(acc[k]) for k in ("rel", "err", "err_d", "p_rel", "p_err")}
-            pf = acc["probe_f"]
             if probe_first is None:
-                probe_first = pf.copy()
-            ok = np.isfinite(pf) & np.isfinite(probe_first)
-            drift = np.abs(pf[ok] - probe_first[ok]) / probe_first[ok]
-            rows.append({
-                "period": len(rows) + 1, "samples": acc["n"], "nonfinite": acc["nonfinite"],
-                "f_hat_abs_max": acc["fmax"], "valid_fraction": acc["valid"] / acc["n"],
-                "probe_float_double_rel_p99": _q(cat["p_rel"], 99),
-                "probe_truth_rel_err_p95": _q(cat["p_err"], 95),
-                "probe_vs_first_rel_max": float(drift.max()) if drift.size else math.nan,
-                "probe_vs_first_rel_p99": _q(drift, 99),
-                "float_double_rel_median": _q(cat["rel"], 50),
-                "float_double_rel_p99": _q(cat["rel"], 99),
-                "float_double_rel_max": float(cat["rel"].max()) if cat["rel"].size else math.nan,
-                "validity_differs_fraction": acc["vdiff"] / acc["n"],
-                "truth_rel_err_median": _q(cat["err"], 50), "truth_rel_err_p95": _q(cat["err"], 95),
-                "double_truth_rel_err_median": _q(cat["err_d"], 50),
-                "double_truth_rel_err_p95": _q(cat["err_d"], 95)})
+                probe_first = acc["probe_f"].copy()
+            rows.append(_period_row(len(rows) + 1, acc, probe_first))
             if progress:
                 progress(rows[-1])
             acc = None
-    wall = time.perf_counter() - t0
+    res = {"model": rig.source, "estimator": rig.estimator.kind, "hours": hours, "period": period,
+           "samples": n_total, "sample_rate": fs, "seed": seed,
+           "wall_seconds": time.perf_counter() - t0, "c_seconds": c_seconds,
+           "ns_per_step_float_and_double": c_seconds / n_total * 1e9,
+           **_over_periods(rows)}
+    res["pass"] = _passes(res)
+    if out is not None:
+        _write(out, res)
+    return res
+
+
+# keys of the per-sample error samples each period collects (float32 arrays)
+_SAMPLES = ("rel", "err", "err_d", "p_rel", "p_err")
+
+
+def _period_accumulator(n_probe: int) -> dict:
+    """What one period collects, chunk by chunk (empty)."""
+    acc: dict = {k: [] for k in _SAMPLES}
+    acc.update(nonfinite=0, fmax=0.0, vdiff=0, n=0, valid=0, probe_f=np.full(n_probe, np.nan))
+    return acc
+
+
+def _accumulate(acc: dict, rf, rd, f_true, steady, tone, pidx) -> None:
+    """Add one chunk of the float (rf) and double (rd) outputs to the period's accumulator."""
+    both = rf.valid & rd.valid & steady
+    rel = np.abs(rf.f_hat - rd.f_hat) / np.abs(np.where(rd.f_hat == 0, 1, rd.f_hat))
+    acc["rel"].append(rel[both & (pidx < 0)].astype(np.float32))
+    acc["p_rel"].append(rel[both & (pidx >= 0)].astype(np.float32))
+    m, md = tone & rf.valid, tone & rd.valid
+    mp = m & (pidx >= 0)
+    acc["p_err"].append((np.abs(rf.f_hat[mp] - f_true[mp]) / f_true[mp]).astype(np.float32))
+    acc["err"].append((np.abs(rf.f_hat[m] - f_true[m]) / f_true[m]).astype(np.float32))
+    acc["err_d"].append((np.abs(rd.f_hat[md] - f_true[md]) / f_true[md]).astype(np.float32))
+    p = pidx >= 0
+    acc["probe_f"][pidx[p]] = np.where(rf.valid[p] & steady[p], rf.f_hat[p], np.nan)
+    acc["nonfinite"] += int(np.sum(~np.isfinite(rf.f_hat)) + np.sum(~np.isfinite(rf.quality))
+                            + np.sum(~np.isfinite(rd.f_hat)))
+    fin = rf.f_hat[np.isfinite(rf.f_hat)]
+    acc["fmax"] = max(acc["fmax"], float(np.max(np.abs(fin), initial=0.0)))
+    acc["vdiff"] += int(np.sum(rf.valid != rd.valid))
+    acc["valid"] += int(np.sum(rf.valid))
+    acc["n"] += len(steady)
+
+
+def _period_row(period: int, acc: dict, probe_first: np.ndarray) -> dict:
+    """The scores of one finished period (its probe against the first period's probe)."""
+    cat = {k: np.concatenate(acc[k]) for k in _SAMPLES}
+    pf = acc["probe_f"]
+    ok = np.isfinite(pf) & np.isfinite(probe_first)
+    drift = np.abs(pf[ok] - probe_first[ok]) / probe_first[ok]
+    return {
+        "period": period, "samples": acc["n"], "nonfinite": acc["nonfinite"],
+        "f_hat_abs_max": acc["fmax"], "valid_fraction": acc["valid"] / acc["n"],
+        "probe_float_double_rel_p99": _q(cat["p_rel"], 99),
+        "probe_truth_rel_err_p95": _q(cat["p_err"], 95),
+        "probe_vs_first_rel_max": float(drift.max()) if drift.size else math.nan,
+        "probe_vs_first_rel_p99": _q(drift, 99),
+        "float_double_rel_median": _q(cat["rel"], 50),
+        "float_double_rel_p99": _q(cat["rel"], 99),
+        "float_double_rel_max": float(cat["rel"].max()) if cat["rel"].size else math.nan,
+        "validity_differs_fraction": acc["vdiff"] / acc["n"],
+        "truth_rel_err_median": _q(cat["err"], 50), "truth_rel_err_p95": _q(cat["err"], 95),
+        "double_truth_rel_err_median": _q(cat["err_d"], 50),
+        "double_truth_rel_err_p95": _q(cat["err_d"], 95)}
+
+
+def _over_periods(rows: list[dict]) -> dict:
+    """The worst of every period's scores, and the periods themselves."""
     r1 = rows[0]
-    res = {
-        "model": rig.source, "estimator": rig.estimator.kind, "hours": hours, "period": period,
-        "samples": n_total, "sample_rate": fs, "seed": seed, "wall_seconds": wall,
-        "c_seconds": c_seconds, "ns_per_step_float_and_double": c_seconds / n_total * 1e9,
+    return {
         "faults_injected": 2 * len(rows),
         "nonfinite": sum(r["nonfinite"] for r in rows),
         "f_hat_abs_max": max(r["f_hat_abs_max"] for r in rows),
@@ -265,17 +292,21 @@ def run(rig: Rig, hours: float = 24.0, seed: int = 2026, out: Path | None = None
                                            for r in rows),
         "periods": rows,
     }
-    res["pass"] = bool(res["nonfinite"] == 0 and res["f_hat_abs_max"] < 1e3
-                       and res["probe_truth_p95_ratio"] <= DRIFT_MAX
-                       and res["probe_float_double_p99_max"] <= FLOAT_DOUBLE_P99
-                       and res["float_over_double_truth_p95"] <= 1.05)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "longrun.json").write_text(json.dumps(res, indent=1))
-        (out / "longrun.md").write_text("# Long run of the generated C\n\n```\n"
-                                        + format_result(res) + "\n```\n")
-    return res
 
+
+def _passes(res: dict) -> bool:
+    """The pass rule of the module docstring."""
+    return bool(res["nonfinite"] == 0 and res["f_hat_abs_max"] < 1e3
+                and res["probe_truth_p95_ratio"] <= DRIFT_MAX
+                and res["probe_float_double_p99_max"] <= FLOAT_DOUBLE_P99
+                and res["float_over_double_truth_p95"] <= 1.05)
+
+
+def _write(out: Path, res: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "longrun.json").write_text(json.dumps(res, indent=1))
+    (out / "longrun.md").write_text("# Long run of the generated C\n\n```\n"
+                                    + format_result(res) + "\n```\n")
 
 def format_result(res: dict) -> str:
     lines = [f"long run: {res['hours']:g} h at {res['sample_rate']:g} Hz = {res['samples']:.4g} "
