@@ -16,6 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bench.estimators import run as bench_run
+from ..bench.laws import PHASE_LOCKED, checks as law_checks, compare
+from ..codegen.cost import cost_report, format_report as cost_text
+from ..codegen.generate import DEFAULT_OUT, check
+from ..errors import PneugenError
+from ..firmware.report import checks as firmware_checks, firmware_report, format_report as fw_text
+from ..firmware.verify import format_chain, verify_chain
+from ..identify.mass_report import report as mass_report
 from ..model import numeric as N
 from ..model.derivation import derive
 from ..model.formulas import format_text, formulas
@@ -44,14 +52,35 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
     doc = Document(f"pneugen report: {rig.file.rig.name or Path(rig.source).stem}")
     res: dict = {"model": rig.source, "model_sha256": rig.sha256}
     claims: list = []
-    d = derive()
     fm = formulas(rig)
+    _intro(doc, rig, fm)
+    _section_model(doc, rig, out, fm, claims)
+    _section_mass(doc, rig, out, res, claims)
+    _section_estimators(doc, out, bench, res, claims)
+    loop, c5 = _section_loop(doc, rig, out, fm, res, claims)
+    _section_transients(doc, rig, out, loop, c5, res, claims)
+    _section_laws(doc, rig, bench, res, log)
+    doc.h(1, "7. The generated C and the rig firmware")
+    res["firmware"] = _firmware(doc, rig, out, log)
+    _section_errata_claims(doc, res, claims)
+    res["seconds"] = time.perf_counter() - t_start
+    doc.p(f"Report computed in {res['seconds']:.0f} s.")
+    atomic_write(out / "report.md", lambda fh: fh.write(doc.markdown(out)), text=True)
+    atomic_write(out / "report.html", lambda fh: fh.write(doc.html()), text=True)
+    write_json(out / "report.json", res)
+    return res
+
+
+def _intro(doc, rig: Rig, fm) -> None:
+    d = derive()
     doc.p(f"Model `{rig.source}` (sha256 `{rig.sha256[:16]}`), gas pressure "
           f"{fm.gas_pressure} (ERRATA 4), symbolic derivation {d.seconds:.1f} s when not cached. "
           f"Every number below is computed from the model file; see docs/model.md and "
           f"docs/estimators.md for the derivations.")
 
-    # ------------------------------------------------------------------ 1. the model
+
+def _section_model(doc, rig: Rig, out: Path, fm, claims: list) -> None:
+    """1. Formulas, Figs. 2, 3, 4(a), f_tr and T_tr against the mass, the wide pipe's pole."""
     doc.h(1, "1. The model: stiffness, transmissibility, the fixed point (Sec. 2)")
     doc.pre(format_text(fm))
     png2, _ = figure2(rig, out / "fig2_transmissibility.png")
@@ -63,6 +92,17 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
         doc.p(n)
     png4, _ = figure4a(rig, [70.0, 100.0, 115.0, 130.0], out / "fig4a_mass.png", 1.0, 10.0)
     doc.image(png4, "Fig. 4(a): influence of the sprung mass (circles: each mass's fixed point).")
+    _mass_dependence(doc, rig, fm, claims)
+    wide = fm.pipes[-1]
+    pole = max(-p.real for p in N.state_space(rig, wide.restriction).poles())
+    claims.append(("Sec. 2.2: the wide pipe damps the resonance", "differs",
+                   f"with C_r = {wide.restriction:g} the pipe's pole is at {pole:.0f} rad/s, far "
+                   f"above the mass mode near 14 rad/s: |X/Y| peaks at {wide.T_peak:.0f} "
+                   f"(damping ratio about 0.001)"))
+
+
+def _mass_dependence(doc, rig: Rig, fm, claims: list) -> None:
+    """f_tr and T_tr for 70 / 115 / 130 kg, absolute and gauge gas pressure; the Sec. 2-3 claims."""
     gauge = parse_rig(Path(rig.source).read_text().replace('gas_pressure = "absolute"',
                                                           'gas_pressure = "gauge"')) \
         if Path(rig.source).exists() else rig
@@ -87,17 +127,11 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
                    f"with absolute pressure f_tr moves only {f70:.3f} -> {f130:.3f} Hz "
                    f"({100 * (f130 / f70 - 1):+.1f} %) over 70-130 kg; in the gauge reading it "
                    f"does not move at all"))
-    wide = fm.pipes[-1]
-    pole = max(-p.real for p in N.state_space(rig, wide.restriction).poles())
-    claims.append(("Sec. 2.2: the wide pipe damps the resonance", "differs",
-                   f"with C_r = {wide.restriction:g} the pipe's pole is at {pole:.0f} rad/s, far "
-                   f"above the mass mode near 14 rad/s: |X/Y| peaks at {wide.T_peak:.0f} "
-                   f"(damping ratio about 0.001)"))
 
-    # ------------------------------------------------------------------ 2. mass identification
+
+def _section_mass(doc, rig: Rig, out: Path, res: dict, claims: list) -> None:
+    """2. The sprung-mass identification (identify.mass_report) and the 2 bar claim."""
     doc.h(1, "2. Sprung-mass identification (Sec. 3, Fig. 4(b))")
-    from ..identify.mass import report as mass_report
-
     mr = mass_report(rig, out / "mass", verbose=False)
     res["mass_identification"] = {k: mr[k] for k in ("two_bar_at_z0", "seconds")}
     doc.pre(mr["error_table_text"])
@@ -108,28 +142,31 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
                    f"2 bar x A_s gives {two['M_model']:.1f} kg; 115 kg needs "
                    f"{two['p_for_115kg'] / 1e5:.3f} bar (ERRATA 6)"))
 
-    # ------------------------------------------------------------------ 3. estimators
+
+def _section_estimators(doc, out: Path, bench: str, res: dict, claims: list) -> None:
+    """3. The estimator benchmark (quick or full; nothing with --bench skip)."""
     doc.h(1, "3. Frequency estimators (Sec. 4, Figs. 5, 6, 8(b), 9(b))")
-    if bench != "skip":
-        from ..bench.estimators import run as bench_run
+    if bench == "skip":
+        return
+    br = bench_run(out / "estimators", quick=(bench == "quick"), log=lambda *a, **k: None)
+    res["estimators"] = {"targets": br.get("targets", {}), "quick": bench == "quick"}
+    doc.p(("Quick benchmark (few runs; `pneugen bench estimators` runs the full one). "
+           if bench == "quick" else "Full benchmark. ")
+          + "Tables: [estimators/estimators.md](estimators/estimators.md).")
+    for fig, cap in (("fig5.png", "Fig. 5: noisy 2 Hz tone and its estimate"),
+                     ("fig6.png", "Fig. 6: the Fig. 6 chirp with the paper's estimator"),
+                     ("fig8b.png", "Fig. 8(b): estimate of the piecewise signal"),
+                     ("fig9b.png", "Fig. 9(b): estimate of the 0.5-10 Hz chirp")):
+        doc.image(out / "estimators" / fig, cap)
+    rows = [[k, _num(v.get("value")), _num(v.get("limit")),
+             "PASS" if v.get("pass") else "FAIL"] for k, v in br.get("targets", {}).items()]
+    doc.table(["estimator target", "value", "limit", "verdict"], rows)
+    _claims_estimators(claims, br.get("targets", {}))
 
-        br = bench_run(out / "estimators", quick=(bench == "quick"), log=lambda *a, **k: None)
-        res["estimators"] = {"targets": br.get("targets", {}), "quick": bench == "quick"}
-        doc.p(("Quick benchmark (few runs; `pneugen bench estimators` runs the full one). "
-               if bench == "quick" else "Full benchmark. ")
-              + "Tables: [estimators/estimators.md](estimators/estimators.md).")
-        for fig, cap in (("fig5.png", "Fig. 5: noisy 2 Hz tone and its estimate"),
-                         ("fig6.png", "Fig. 6: the Fig. 6 chirp with the paper's estimator"),
-                         ("fig8b.png", "Fig. 8(b): estimate of the piecewise signal"),
-                         ("fig9b.png", "Fig. 9(b): estimate of the 0.5-10 Hz chirp")):
-            doc.image(out / "estimators" / fig, cap)
-        rows = [[k, _num(v.get("value")), _num(v.get("limit")),
-                 "PASS" if v.get("pass") else "FAIL"] for k, v in br.get("targets", {}).items()]
-        doc.table(["estimator target", "value", "limit", "verdict"], rows)
-        tg = br.get("targets", {})
-        _claims_estimators(claims, tg)
 
-    # ------------------------------------------------------------------ 4. rig loop
+def _section_loop(doc, rig: Rig, out: Path, fm, res: dict, claims: list) -> tuple[dict, float]:
+    """4. Every loop scenario in every mode at damping 0 and ZETA; returns ({(name, c): (run,
+    summary)}, c at ZETA)."""
     doc.h(1, "4. The rig loop (Sec. 5): every mode side by side")
     c5 = damping_for_ratio(rig, ZETA)
     doc.p(f"Structural damping of the air spring: 0 (the paper's model) and {c5:.0f} N s/m "
@@ -148,41 +185,49 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
             s = run.summary()
             loop[(name, c)] = (run, s)
             doc.h(2, f"{name}, damping {c:.0f} N s/m")
-            rows = []
-            for m, v in s["modes"].items():
-                segs = ", ".join(_fmt_mm(g["rms_x"]) for g in v["segments"]) if len(v["segments"]) > 1 else ""
-                ws = "-" if v["wrong_side_time"] is None else f"{v['wrong_side_time']:.2f}"
-                rows.append([m, _fmt_mm(v["rms_x"]), _fmt_mm(v["peak_x"]), v["switches"], ws, segs,
-                             (v["stopped"] or "") + ("; " if v["stopped"] and v["assumptions"] else "")
-                             + "; ".join(v["assumptions"])])
             doc.table(["mode", "rms x mm", "peak x mm", "switches", "wrong-side s",
-                       "rms per segment mm", "notes"], rows)
+                       "rms per segment mm", "notes"], _mode_rows(s))
             doc.image(paths["png"], f"{name}: response per mode, damping {c:.0f} N s/m")
     res["loop"] = {f"{n}@{c:.0f}": s for (n, c), (_, s) in loop.items()}
     _loop_targets(doc, res, loop, claims, c5)
+    return loop, c5
 
-    # ------------------------------------------------------------------ 5. transients
+
+def _mode_rows(s: dict) -> list:
+    """One table row per mode of a loop run's summary."""
+    rows = []
+    for m, v in s["modes"].items():
+        segs = ", ".join(_fmt_mm(g["rms_x"]) for g in v["segments"]) if len(v["segments"]) > 1 else ""
+        ws = "-" if v["wrong_side_time"] is None else f"{v['wrong_side_time']:.2f}"
+        rows.append([m, _fmt_mm(v["rms_x"]), _fmt_mm(v["peak_x"]), v["switches"], ws, segs,
+                     (v["stopped"] or "") + ("; " if v["stopped"] and v["assumptions"] else "")
+                     + "; ".join(v["assumptions"])])
+    return rows
+
+
+def _section_transients(doc, rig: Rig, out: Path, loop: dict, c5: float, res: dict,
+                        claims: list) -> None:
+    """5. The switching transients against Eq. (20)-(21) and Table 2."""
     doc.h(1, "5. Switching transients (Sec. 6, Fig. 10, Table 2)")
     doc.p(f"Delay: time from the switch until |x - x_ss| (the deviation from the new "
           f"configuration's steady response) stays below {100 * THRESHOLD:g} % of the new steady "
           f"amplitude; when that does not happen within the run, the estimate from the slowest "
           f"free mode of the linear model. Eq. (20)-(21) are evaluated with the three initial "
           f"conditions of the state at the switch, and with the print's two.")
-    table2 = _transients(doc, rig, out, loop, c5, claims)
-    res["table2"] = table2
+    res["table2"] = _transients(doc, rig, out, loop, c5, claims)
 
-    # ------------------------------------------------------------------ 6. valve laws
+
+def _section_laws(doc, rig: Rig, bench: str, res: dict, log) -> None:
+    """6. The valve laws against every passive pipe (skipped with --bench skip)."""
     doc.h(1, "6. Valve laws: the paper's, the transient law, and every passive pipe")
     if bench == "skip":
         doc.p("Skipped (--bench skip): `pneugen bench laws`.")
     else:
         res["laws"] = _laws(doc, rig, log)
 
-    # ------------------------------------------------------------------ 7. code and firmware
-    doc.h(1, "7. The generated C and the rig firmware")
-    res["firmware"] = _firmware(doc, rig, out, log)
 
-    # ------------------------------------------------------------------ 7. errata and claims
+def _section_errata_claims(doc, res: dict, claims: list) -> None:
+    """8. The errata in short; 9. every claim of the paper with its verdict."""
     doc.h(1, "8. Errata")
     doc.p("Each defect of the printed equations and the test that proves it: docs/model.md "
           "(errata table). In short: Eq. (1) line 3 mixes orders (M x''' = f'); Eq. (13) has the "
@@ -193,18 +238,10 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
     doc.h(1, "9. The paper's claims, one by one")
     doc.table(["claim", "verdict", "why (numbers from this run)"], [list(c) for c in claims])
     res["claims"] = [{"claim": a, "verdict": b, "why": c} for a, b, c in claims]
-    res["seconds"] = time.perf_counter() - t_start
-    doc.p(f"Report computed in {res['seconds']:.0f} s.")
-    atomic_write(out / "report.md", lambda fh: fh.write(doc.markdown(out)), text=True)
-    atomic_write(out / "report.html", lambda fh: fh.write(doc.html()), text=True)
-    write_json(out / "report.json", res)
-    return res
 
 
 def _laws(doc, rig: Rig, log) -> dict:
     """Every law against every passive pipe and C_r,opt (`bench.laws`, without the delay sweep)."""
-    from ..bench.laws import PHASE_LOCKED, checks, compare
-
     log("report: valve laws (5 scenarios x 2 dampings)")
     rows = compare(rig)
     doc.p(f"Estimator-driven, valves with a {rig.file.controller.valve_delay * 1e3:g} ms delay; "
@@ -217,7 +254,7 @@ def _laws(doc, rig: Rig, log) -> dict:
                 f"{r['peak_mm']:.3f}", f"{r['switches_per_s']:.2f}",
                 "-" if r["wrong_side_s"] is None else f"{r['wrong_side_s']:.1f}",
                 " / ".join(f"{v:.2f}" for v in r["segments_mm"])] for r in rows])
-    lines = checks(rows)
+    lines = law_checks(rows)
     doc.pre("\n".join(lines))
     doc.p(PHASE_LOCKED)
     return {"rows": rows, "checks": lines}
@@ -225,12 +262,6 @@ def _laws(doc, rig: Rig, log) -> dict:
 
 def _firmware(doc, rig: Rig, out: Path, log) -> dict:
     """Generated-code cost, firmware budgets, and the Python/SIL/PIL chain on Fig. 8 and 9."""
-    from ..codegen.cost import cost_report, format_report as cost_text
-    from ..codegen.generate import DEFAULT_OUT, check
-    from ..errors import PneugenError
-    from ..firmware.report import checks, firmware_report, format_report as fw_text
-    from ..firmware.verify import format_chain, verify_chain
-
     res: dict = {}
     stale = check(rig, DEFAULT_OUT)
     res["generated_up_to_date"] = not stale
@@ -241,7 +272,8 @@ def _firmware(doc, rig: Rig, out: Path, log) -> dict:
         doc.pre(cost_text(cr))
         fw = firmware_report(rig)
         doc.pre(fw_text(fw))
-        res["firmware_checks"] = [{"check": w, "pass": ok, "value": f} for w, ok, f in checks(fw)]
+        res["firmware_checks"] = [{"check": w, "pass": ok, "value": f}
+                                  for w, ok, f in firmware_checks(fw)]
         res["firmware"] = {k: fw[k] for k in ("flash_bytes", "ram_bytes", "stack_bytes",
                                                "instructions_per_step", "cpu_load_1khz_168mhz",
                                                "forbidden_symbols")}
