@@ -4,7 +4,7 @@ function (`static_reading_function`) against the regression map (`fit_mass_map`)
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -24,7 +24,6 @@ class MassErrorReport:
     seed: int | None
     mass_map: dict
     plausibility: dict
-    notes: list = field(default_factory=list)
 
     def table(self) -> str:
         head = (f"{'M kg':>6} {'method':>6} {'valid':>6} {'dM mean':>8} {'dM std':>7} {'dM max':>7}"
@@ -39,9 +38,6 @@ class MassErrorReport:
                        f"{r['f_tr_true']:>8.5f} {r['f_err_mean']:>+9.2e} {r['f_err_std']:>8.2e} "
                        f"{r['f_err_max']:>8.2e} {r['f_err_max_pct']:>8.4f}")
         return "\n".join(out)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def mass_error_report(rig: Rig, masses=range(70, 131, 5), readings: int = 200,
