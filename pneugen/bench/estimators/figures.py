@@ -26,8 +26,9 @@ def _figures(out_dir, res, traces, rng, var) -> list[str]:
 
     save(_figure_fig5(plt, traces, rng, var), "fig5.png")
     save(_figure_fig6(plt, rng, var), "fig6.png")
-    save(_figure_fig8b(plt, res, traces), "fig8b.png")
-    save(_figure_fig9b(plt, res, traces), "fig9b.png")
+    f_tr = res["config"]["f_tr"]
+    save(_figure_fig8b(plt, traces["fig8"], res["fig8"]["ours"]["steps"], f_tr), "fig8b.png")
+    save(_figure_fig9b(plt, traces["fig9"], f_tr), "fig9b.png")
     save(_figure_tradeoff(plt, res), "tradeoff.png")
     save(_figure_noise_sweep(plt, res), "noise_sweep.png")
     return files
@@ -86,10 +87,9 @@ def _figure_fig6(plt, rng, var):
     return fig
 
 
-def _figure_fig8b(plt, res, traces):
-    """Fig. 8(b): the piecewise signal's estimate, whole record and around each step."""
-    f_tr = res["config"]["f_tr"]
-    d = traces["fig8"]
+def _figure_fig8b(plt, d, steps, f_tr):
+    """Fig. 8(b): the piecewise signal's estimate (run-0 traces d), whole record and around each
+    step."""
     fig, ax = plt.subplots(2, 1, figsize=(9, 6.5))
     ax[0].plot(d["t"], d["paper"], color="C3", lw=1, label="paper (growing)")
     ax[0].plot(d["t"], d["ours_held"], color="C0", lw=0.8, alpha=0.45,
@@ -100,7 +100,6 @@ def _figure_fig8b(plt, res, traces):
     ax[0].set(xlabel="t (s)", ylabel="f (Hz)", ylim=(0, 6),
               title="Fig. 8(b): frequency estimate, piecewise harmonic input (one run)")
     ax[0].legend(fontsize=8, loc="upper right", ncol=2)
-    steps = res["fig8"]["ours"]["steps"]
     for i, st in enumerate(steps):
         ts = st["t_step"]
         sel = (d["t"] >= ts - 0.5) & (d["t"] <= ts + 1.5)
@@ -120,10 +119,9 @@ def _figure_fig8b(plt, res, traces):
     return fig
 
 
-def _figure_fig9b(plt, res, traces):
-    """Fig. 9(b): the chirp's estimate, first 20 s, whole record, relative error of ours."""
-    f_tr = res["config"]["f_tr"]
-    d = traces["fig9"]
+def _figure_fig9b(plt, d, f_tr):
+    """Fig. 9(b): the chirp's estimate (run-0 traces d), first 20 s, whole record, relative error
+    of ours."""
     fig, ax = plt.subplots(3, 1, figsize=(9, 9))
     sel = d["t"] <= 20.0
     for a, s_ in ((ax[0], sel), (ax[1], slice(None))):
