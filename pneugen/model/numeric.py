@@ -7,6 +7,7 @@ The derived sympy expressions are compiled once (lambdify) with the rig paramete
 from __future__ import annotations
 
 import functools
+from typing import TYPE_CHECKING
 
 import numpy as np
 import sympy as sp
@@ -14,6 +15,9 @@ import sympy as sp
 from . import symbols as S
 from .derivation import derive
 from .rigfile import Rig, symbols_used
+
+if TYPE_CHECKING:  # python-control is imported where it is used (it is slow to import)
+    import control
 
 PARAMS = (*symbols_used(), S.C_r)
 
