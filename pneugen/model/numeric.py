@@ -7,14 +7,17 @@ The derived sympy expressions are compiled once (lambdify) with the rig paramete
 from __future__ import annotations
 
 import functools
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 import sympy as sp
 
 from . import symbols as S
 from .derivation import derive
 from .rigfile import Rig, symbols_used
+
+if TYPE_CHECKING:  # python-control is imported where it is used (it is slow to import)
+    import control
 
 PARAMS = (*symbols_used(), S.C_r)
 
@@ -77,6 +80,8 @@ def linear_matrices(rig: Rig, C_r: float) -> tuple[np.ndarray, np.ndarray]:
 
 def state_space(rig: Rig, C_r: float) -> control.StateSpace:
     """The linearised rig as a python-control system, input y, output x (derivative input removed)."""
+    import control  # python-control (with scipy.signal) is heavy: loaded on first use
+
     mats = [np.array(f(*_args(rig, C_r)), float) for f in _matrices()]
     return control.ss(*mats)
 
