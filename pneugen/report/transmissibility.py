@@ -5,12 +5,14 @@ Each figure is written with its curves as CSV beside it (same stem, .csv).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
 from ..model import numeric as N
+from ..model.characteristic import LinearCharacteristic
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
 from ..signal_io import write_columns
@@ -109,10 +111,6 @@ FIG3_SETS = {
 
 def fig3_rig(rig: Rig, V_r, V_s, A_s, lam, kappa) -> Rig:
     """The rig with Fig. 3's air spring and reservoir (same mass, height, pipes)."""
-    import dataclasses
-
-    from ..model.characteristic import LinearCharacteristic
-
     ch = rig.characteristic
     a = dataclasses.replace(rig.file.air_spring, effective_area=A_s, effective_area_slope=lam,
                             volume=V_s, volume_slope=kappa, measured=None)
