@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -32,13 +33,36 @@ def _load(args):
     return load_rig(args.model)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's error style: one line on stderr, exit 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(lo: float, hi: float, kind: type = float, unit: str = ""):
+    """An argparse type: a finite number of `kind` in [lo, hi] (the option's plausible range)."""
+    def parse(text: str):
+        what = "an integer" if kind is int else "a number"
+        try:
+            v = kind(text)
+        except (ValueError, OverflowError):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"{text} is outside [{lo:g}, {hi:g}]"
+                                             + (f" {unit}" if unit else ""))
+        return v
+
+    return parse
+
+
 def _float_list(text: str) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not vals or any(not (v > 0) for v in vals):
-        raise argparse.ArgumentTypeError(f"expected positive numbers, got {text!r}")
+    if not vals or any(not (0.1 <= v <= 5000) for v in vals):
+        raise argparse.ArgumentTypeError(f"expected masses in [0.1, 5000] kg, got {text!r}")
     return vals
 
 
@@ -57,6 +81,9 @@ def cmd_formulas(args) -> int:
 def cmd_transmissibility(args) -> int:
     from .report.transmissibility import figure2, figure4a
 
+    if not args.f_min < args.f_max:
+        raise PneugenError(f"--f-min {args.f_min:g} Hz must be below --f-max {args.f_max:g} Hz")
+    check_output(args.out, "--out", args.model)
     rig = _load(args)
     if args.masses:
         png, csv = figure4a(rig, args.masses, Path(args.out), args.f_min, args.f_max)
@@ -376,7 +403,7 @@ def cmd_all(args) -> int:
 
 # ----------------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="pneugen", description=__doc__.split("\n")[0])
+    ap = _Parser(prog="pneugen", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_parser_formulas, _parser_transmissibility, _parser_verify_model,
                 _parser_estimate, _parser_generate, _parser_simulate, _parser_bench,
@@ -398,15 +425,18 @@ def _parser_transmissibility(sub) -> None:
     p.add_argument("--out", required=True, metavar="FIG.png", help="figure path (CSV beside it)")
     p.add_argument("--masses", type=_float_list, default=None, metavar="M1,M2,...",
                    help="sprung masses in kg: draw the mass sweep of Fig. 4(a)")
-    p.add_argument("--f-min", type=float, default=0.3, help="lowest frequency, Hz")
-    p.add_argument("--f-max", type=float, default=30.0, help="highest frequency, Hz")
+    p.add_argument("--f-min", type=_number(0.01, 1000, unit="Hz"), default=0.3,
+                   help="lowest frequency, Hz")
+    p.add_argument("--f-max", type=_number(0.01, 1000, unit="Hz"), default=30.0,
+                   help="highest frequency, Hz (> --f-min)")
     p.set_defaults(run=cmd_transmissibility)
 
 
 def _parser_verify_model(sub) -> None:
     p = sub.add_parser("verify-model", help="nonlinear model vs linear transmissibility (CVODES)")
     _model_arg(p)
-    p.add_argument("--amplitude", type=float, default=1e-4, help="excitation amplitude, m")
+    p.add_argument("--amplitude", type=_number(1e-7, 0.02, unit="m"), default=1e-4,
+                   help="excitation amplitude, m")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_verify_model)
 
@@ -444,9 +474,10 @@ def _parser_simulate(sub) -> None:
     p.add_argument("--controller", choices=["python", "c"], default="python",
                    help="run the adaptive mode on the generated float C (SIL) or in Python")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--damping", type=float, default=None, metavar="N_S_PER_M",
+    g.add_argument("--damping", type=_number(0, 1e5, unit="N s/m"), default=None,
+                   metavar="N_S_PER_M",
                    help="structural damping of the air spring (overrides the model file)")
-    g.add_argument("--damping-ratio", type=float, default=None, metavar="ZETA",
+    g.add_argument("--damping-ratio", type=_number(0, 2), default=None, metavar="ZETA",
                    help="structural damping as a fraction of critical on the soft configuration")
     p.set_defaults(run=cmd_simulate)
 
@@ -459,8 +490,9 @@ def _parser_bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks")
     bsub = p.add_subparsers(dest="bench_command", required=True, metavar="BENCH")
     b = bsub.add_parser("estimators", help="Monte Carlo of the estimators against baselines")
-    b.add_argument("--runs", type=int, default=200, help="Monte Carlo runs per case")
-    b.add_argument("--seed", type=int, default=2026)
+    b.add_argument("--runs", type=_number(1, 100000, int), default=200,
+                   help="Monte Carlo runs per case")
+    b.add_argument("--seed", type=_number(0, 2**32 - 1, int), default=2026)
     b.add_argument("--quick", action="store_true", help="a reduced run (about a minute)")
     _bench_out_arg(b)
     _model_arg(b)
@@ -480,8 +512,8 @@ def _parser_bench(sub) -> None:
 
     b = bsub.add_parser("longrun", help="hours of mixed signal through the float and double C")
     _model_arg(b)
-    b.add_argument("--hours", type=float, default=24.0)
-    b.add_argument("--seed", type=int, default=2026)
+    b.add_argument("--hours", type=_number(1e-3, 1000, unit="h"), default=24.0)
+    b.add_argument("--seed", type=_number(0, 2**32 - 1, int), default=2026)
     b.add_argument("--kind", choices=["harmonic", "chirp"], default=None)
     _bench_out_arg(b)
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -551,7 +583,10 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # --help (0) or a bad argument (2, one line: _Parser.error)
+        return int(e.code or 0)
     warnings.showwarning = _show_warning
     try:
         return args.run(args)

@@ -43,7 +43,7 @@ def test_mass_sweep_figure(tmp_path):
     (["formulas", "--jsn"], "unrecognized arguments: --jsn"),
     (["transmissibility"], "the following arguments are required: --out"),
     (["transmissibility", "--out", "x.png", "--masses", "70,abc"], "expected comma-separated"),
-    (["transmissibility", "--out", "x.png", "--masses", "-70"], "expected positive numbers"),
+    (["transmissibility", "--out", "x.png", "--masses", "-70"], "expected masses in [0.1, 5000] kg"),
     (["nonsense"], "invalid choice"),
 ])
 def test_bad_arguments_are_refused(argv, fragment):

@@ -10,6 +10,7 @@ hostile values, and the signals are CSV text with hostile headers and cells.
 
 import contextlib
 import io
+import math
 import re
 import signal
 
@@ -103,35 +104,44 @@ def test_any_model_file_is_refused_cleanly_or_accepted(tmp_path_factory, text):
     _assert_clean(rc, err, "formulas")
 
 
-SCENARIO_KEYS = {
-    "excitation": ["kind", "noise_variance", "seed", "amplitude", "f_start", "f_end", "duration",
-                   "phase", "road_class", "speed", "f_low", "f_high", "path"],
-    "segment": ["duration", "amplitude", "frequency"],
-    "loop": ["measured", "initial_pipe", "settle_time", "sample_rate", "modes"],
-}
-SANE = {"kind": ['"harmonic"', '"piecewise"', '"chirp"', '"road"', '"csv"'],
-        "duration": ["0.5", "1.0"], "amplitude": ["1e-3"], "frequency": ["2.0", '"f_tr"'],
-        "f_start": ["1.0"], "f_end": ["5.0"], "road_class": ['"C"'], "speed": ["10.0"],
-        "measured": ['"response"', '"excitation"'], "initial_pipe": ['"narrow"'],
-        "modes": ['["passive:narrow"]'], "path": ['"/dev/zero"', '"missing.csv"']}
+NEEDS = {"piecewise": [], "harmonic": [], "chirp": ["amplitude", "f_start", "f_end", "duration"],
+         "road": ["road_class", "speed", "duration"], "csv": ["path"]}
+SANE = {"amplitude": ["1e-3", "3e-3"], "f_start": ["1.0", "0.5"], "f_end": ["5.0", "2.0"],
+        "duration": ["0.5", "1.0", "2.0"], "road_class": ['"C"', '"A"'], "speed": ["10.0"],
+        "path": ['"/dev/zero"', '"missing.csv"', '"."'], "frequency": ["2.0", '"f_tr"',
+                                                                     '"peak:wide"', '"f_tr*1.2"'],
+        "noise_variance": ["5e-9", "0.0"], "seed": ["1", "7"], "phase": ["0.5"],
+        "f_low": ["0.5"], "f_high": ["10.0"], "measured": ['"response"', '"excitation"'],
+        "initial_pipe": ['"narrow"', '"wide"', '"nope"'], "settle_time": ["0.1", "5.0"],
+        "sample_rate": ["1000.0", "0.0", "500.0"], "modes": ['["passive:narrow"]', '["scheduled"]'],
+        "time": ["0.2", "0.4", "50.0"], "pipe": ['"wide"', '"narrow"', '"x"']}
+OPTIONAL = {"excitation": ["noise_variance", "seed", "phase", "f_low", "f_high"],
+            "loop": ["measured", "initial_pipe", "settle_time", "sample_rate", "modes"]}
+
+
+def _value(draw, key):
+    """Mostly a sane value for the key, sometimes a hostile one."""
+    if draw(st.integers(0, 4)) == 0:
+        return draw(HOSTILE)
+    return draw(st.sampled_from(SANE.get(key, ["1.0"])))
 
 
 @st.composite
 def scenario_text(draw):
-    out = []
-    for table in ("excitation", "loop"):
-        out.append(f"[{table}]")
-        for k in draw(st.lists(st.sampled_from(SCENARIO_KEYS[table]), unique=True, max_size=6)):
-            v = draw(st.one_of(st.sampled_from(SANE.get(k, ["1.0"])), HOSTILE))
-            out.append(f"{k} = {v}")
-        if table == "excitation":
-            for _ in range(draw(st.integers(0, 2))):
-                out.append("[[excitation.segment]]")
-                for k in SCENARIO_KEYS["segment"]:
-                    v = draw(st.one_of(st.sampled_from(SANE[k]), HOSTILE))
-                    out.append(f"{k} = {v}")
-    if draw(st.booleans()):
-        out += ["[[loop.switch]]", f"time = {draw(HOSTILE)}", 'pipe = "wide"']
+    kind = draw(st.sampled_from(list(NEEDS)))
+    out = ["[excitation]", f'kind = "{kind}"' if draw(st.integers(0, 9)) else f"kind = {draw(HOSTILE)}"]
+    keys = NEEDS[kind] + draw(st.lists(st.sampled_from(OPTIONAL["excitation"]), unique=True,
+                                       max_size=3))
+    if draw(st.integers(0, 5)) == 0 and keys:
+        keys.remove(draw(st.sampled_from(keys)))  # a required key missing
+    out += [f"{k} = {_value(draw, k)}" for k in keys]
+    for _ in range(draw(st.integers(1 if kind in ("piecewise", "harmonic") else 0, 3))):
+        out += ["[[excitation.segment]]"] + [f"{k} = {_value(draw, k)}"
+                                             for k in ("duration", "amplitude", "frequency")]
+    out += ["[loop]"] + [f"{k} = {_value(draw, k)}" for k in
+                         draw(st.lists(st.sampled_from(OPTIONAL["loop"]), unique=True, max_size=4))]
+    for _ in range(draw(st.integers(0, 2))):
+        out += ["[[loop.switch]]", f"time = {_value(draw, 'time')}", f"pipe = {_value(draw, 'pipe')}"]
     return "\n".join(out) + "\n"
 
 
@@ -155,13 +165,12 @@ CELLS = st.one_of(st.sampled_from(["", "nan", "inf", "-", "1e309", "0x10", " 1 "
 def csv_text(draw):
     header = draw(st.sampled_from(["t,y", "t,t,y", "y,t", "t", "t,y,y", "time,y", "t,y,x", "",
                                    "t;y", "\ufefft,y"]))
-    n = draw(st.integers(0, 40))
-    rows = []
-    for k in range(n):
-        if draw(st.integers(0, 9)) == 0:
-            rows.append(",".join(draw(st.lists(CELLS, min_size=0, max_size=3))))
-        else:
-            rows.append(f"{k / 1000:.3f},{draw(st.floats(-1, 1)):.6g}")
+    n = draw(st.sampled_from([0, 1, 5, 700, 1200]))
+    f = draw(st.sampled_from([1.5, 4.0, 0.0]))
+    amp = draw(st.sampled_from([3e-3, 0.0, 1.0, 1e10]))
+    rows = [f"{k / 1000:.3f},{amp * math.sin(2 * math.pi * f * k / 1000):.6g}" for k in range(n)]
+    for _ in range(draw(st.integers(0, 3)) if n else 0):  # a few hostile rows
+        rows[draw(st.integers(0, n - 1))] = ",".join(draw(st.lists(CELLS, min_size=0, max_size=3)))
     return header + "\n" + "\n".join(rows) + "\n"
 
 

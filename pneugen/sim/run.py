@@ -71,6 +71,9 @@ def expand_modes(rig: Rig, sc: Scenario, modes) -> list[str]:
     for sw in sc.file.loop.switch:
         if sw.pipe not in names:
             raise ModelFileError(f"{sc.source}: [[loop.switch]] pipe = {sw.pipe!r}: no such pipe")
+    if sc.file.loop.initial_pipe and sc.file.loop.initial_pipe not in names:
+        raise ModelFileError(f"{sc.source}: [loop] initial_pipe = {sc.file.loop.initial_pipe!r}: "
+                             f"no such pipe (pipes: {', '.join(names)})")
     return list(dict.fromkeys(out))
 
 
@@ -147,6 +150,10 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
     fs = rig.estimator.sample_rate
     ex = build_excitation(sc, rig, fs)
     modes = expand_modes(rig, sc, modes)
+    late = [sw.time for sw in sc.file.loop.switch if sw.time > ex.t[-1]]
+    if late:
+        raise ModelFileError(f"{sc.source}: [[loop.switch]] time = {late[0]:g} s: after the end of "
+                             f"the excitation ({ex.t[-1]:g} s)")
     ctl = SwitchingController(rig, sample_rate=fs)  # the rule for the true plant
     want = None
     if np.any(np.isfinite(ex.f_true)):
