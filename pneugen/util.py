@@ -82,5 +82,16 @@ def check_output(path: str | Path, what: str, *inputs: str | Path | None) -> Pat
     return p
 
 
-def write_json(path: Path, obj) -> Path:
-    return atomic_write(path, lambda fh: fh.write(json.dumps(obj, indent=2) + "\n"), text=True)
+def write_json(path: Path, obj, indent: int = 2, **kw) -> Path:
+    return atomic_write(path, lambda fh: fh.write(json.dumps(obj, indent=indent, **kw) + "\n"),
+                        text=True)
+
+
+def write_text(path: Path, text: str) -> Path:
+    """A text file, written through a temporary sibling (see atomic_write)."""
+    return atomic_write(path, lambda fh: fh.write(text), text=True)
+
+
+def save_figure(fig, path: Path, dpi: int = 110, **kw) -> Path:
+    """A matplotlib figure as PNG, written through a temporary sibling (see atomic_write)."""
+    return atomic_write(path, lambda fh: fig.savefig(fh, dpi=dpi, format="png", **kw))

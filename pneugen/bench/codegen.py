@@ -11,7 +11,6 @@ Prints (and writes build/bench/codegen.{md,json}):
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -26,6 +25,7 @@ from ..model.rigfile import Rig
 from ..sim.excitation import build_excitation
 from ..sim.scenario import load_scenario
 from ..toolchain import GENERATED, SCENARIOS
+from ..util import write_json, write_text
 
 
 
@@ -75,8 +75,7 @@ def run(rig: Rig, out: Path | None = None) -> dict:
                   GENERATE_SECONDS_MAX))
     text = "\n\n".join(res["text"])
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "codegen.md").write_text("# Cost of the generated C\n\n```\n" + text + "\n```\n")
-        (out / "codegen.json").write_text(json.dumps({k: v for k, v in res.items() if k != "text"},
-                                                     indent=1, default=str))
+        write_text(out / "codegen.md", "# Cost of the generated C\n\n```\n" + text + "\n```\n")
+        write_json(out / "codegen.json", {k: v for k, v in res.items() if k != "text"}, indent=1,
+                   default=str)
     return res

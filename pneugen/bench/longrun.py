@@ -31,7 +31,6 @@ moved a restart by a sample, until the next fault realigns them.)
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -43,6 +42,7 @@ from ..codegen.build import sil_library
 from ..codegen.sil import CController
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
+from ..util import write_json, write_text
 
 CHUNK_SECONDS = 600.0
 SNR_DB = 30.0
@@ -303,10 +303,9 @@ def _passes(res: dict) -> bool:
 
 
 def _write(out: Path, res: dict) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "longrun.json").write_text(json.dumps(res, indent=1))
-    (out / "longrun.md").write_text("# Long run of the generated C\n\n```\n"
-                                    + format_result(res) + "\n```\n")
+    write_json(out / "longrun.json", res, indent=1)
+    write_text(out / "longrun.md", "# Long run of the generated C\n\n```\n" + format_result(res)
+               + "\n```\n")
 
 def format_result(res: dict) -> str:
     lines = [f"long run: {res['hours']:g} h at {res['sample_rate']:g} Hz = {res['samples']:.4g} "

@@ -10,6 +10,7 @@ from ...estimators import growing
 from .helpers import BASELINE_LABELS, BREAK_NEVER, BREAK_RMSE, FIG5, FS, TOL, TUNING_FACTOR
 from .methods import _ours
 from .tables import _label
+from ...util import save_figure
 
 
 def _figures(out_dir, res, traces, rng, var) -> list[str]:
@@ -20,7 +21,7 @@ def _figures(out_dir, res, traces, rng, var) -> list[str]:
 
     def save(fig, name):
         fig.tight_layout()
-        fig.savefig(out_dir / name, dpi=110)
+        save_figure(fig, out_dir / name)
         plt.close(fig)
         files.append(name)
 

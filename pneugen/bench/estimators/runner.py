@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import json
 import time
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from .helpers import BREAK_NEVER, BREAK_RMSE, FIG9_T, FS, TOL, TUNING_FACTOR, ou
 from .markdown import _report
 from .tables import _jsonable, _tables_text
 from .targets import _baseline_wins, _targets
+from ...util import write_json, write_text
 
 CASES = ["fig5", "long", "fig8", "fig9", "sweep", "cwin", "figs"]  # one random stream each
 
@@ -95,9 +95,8 @@ def _config(runs: int, seed: int, quick: bool, f_tr: float) -> dict:
 
 
 def _write(out_dir: Path, res: dict) -> None:
-    (out_dir / "estimators.md").write_text(_report(res))
-    (out_dir / "estimators.json").write_text(json.dumps(_jsonable(res), indent=1,
-                                                        allow_nan=False))
+    write_text(out_dir / "estimators.md", _report(res))
+    write_json(out_dir / "estimators.json", _jsonable(res), indent=1, allow_nan=False)
 
 
 def _source_hashes() -> dict:
