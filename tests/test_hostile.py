@@ -1,5 +1,6 @@
 """Hostile input (issue 12): every refusal clean (exit 2, one line), nothing destroyed."""
 
+import json
 import random
 import shutil
 from pathlib import Path
@@ -82,3 +83,43 @@ def test_csv_with_a_repeated_column_is_refused(tmp_path):
 def test_huge_integer_in_a_model_file(write_model, model_text):
     p = write_model(model_text.replace("sprung_mass = 115.0", "sprung_mass = " + "9" * 400, 1))
     assert_one_line_error(run_cli("formulas", "--model", p), "sprung_mass", "finite", code=2)
+
+
+HOSTILE_NAMES = ["na*/rrow", 'na"rrow', "nar\nrow", "narrow\x00", "", "1narrow", "n" * 33,
+                 "nar row", "nar-row", "na\\rrow", "\u00e9", "narrow\u202e"]
+
+
+@pytest.mark.parametrize("name", HOSTILE_NAMES)
+def test_pipe_names_that_could_reach_c_are_refused(model_text, name):
+    from pneugen.errors import ModelFileError
+    from pneugen.model.rigfile import parse_rig
+
+    text = model_text.replace('name = "narrow"', f"name = {json.dumps(name)}", 1)
+    with pytest.raises(ModelFileError) as e:
+        parse_rig(text, "h.toml")
+    assert "[[pipe]] #1 name" in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("key, value", [("name", "nieto */ int x;"), ("name", 'a"b'),
+                                        ("description", "two\nlines"), ("description", "x" * 300),
+                                        ("description", "tab\there")])
+def test_rig_text_that_could_reach_c_is_refused(model_text, key, value):
+    from pneugen.errors import ModelFileError
+    from pneugen.model.rigfile import parse_rig
+
+    import re
+
+    text = re.sub(rf'(?m)^{key} = "[^"\n]*"', lambda m: f"{key} = {json.dumps(value)}",
+                  model_text, count=1)
+    with pytest.raises(ModelFileError) as e:
+        parse_rig(text, "h.toml")
+    assert f"[rig] {key}" in str(e.value)
+
+
+def test_safe_pipe_must_name_a_pipe(model_text):
+    from pneugen.errors import ModelFileError
+    from pneugen.model.rigfile import parse_rig
+
+    text = model_text.replace('safe_pipe = "narrow"', 'safe_pipe = "wide */"', 1)
+    with pytest.raises(ModelFileError, match="safe_pipe"):
+        parse_rig(text, "h.toml")
