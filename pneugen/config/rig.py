@@ -23,6 +23,7 @@ from .schema import (at_most, each, identifier, optional_identifier, in_range, n
                      strictly_increasing, text_line)
 from .sensors import SensorsConfig
 
+FLOW_LAWS = ("laminar", "pipe", "valve", "valve+pipe")
 MAX_PIPES = 8  # the board's valve outputs (firmware/src/hal_stm32f4.c, README "Lab")
 
 
@@ -105,8 +106,22 @@ class PipeTable:
                                        "Reynolds/Mach checks)")
     length: float | None = param("m", in_range(1e-3, 100), default=None,
                                  doc="l_p (with diameter, Eq. 2)")
+    flow: str = param("", one_of(*FLOW_LAWS), default="laminar",
+                      doc="connection law: laminar (Eq. 2), pipe (Churchill friction, choking), "
+                          "valve (ISO 6358-1), valve+pipe (in series); docs/model.md")
+    roughness: float = param("m", in_range(0, 1e-3), default=1.5e-6,
+                             doc="wall roughness (pipe laws; 1.5 um: drawn tube)")
+    K_in: float = param("", in_range(0, 5), default=0.5, doc="entry loss coefficient (pipe laws)")
+    K_out: float = param("", in_range(0, 5), default=1.0, doc="exit loss coefficient (pipe laws)")
+    valve_C: float | None = param("m^3/(s Pa)", in_range(1e-12, 1e-5), default=None,
+                                  doc="ISO 6358 sonic conductance C (1 dm^3/(s bar) = 1e-8)")
+    valve_b: float = param("", in_range(0.05, 0.95), default=0.35,
+                           doc="ISO 6358 critical pressure ratio b")
+    valve_m: float = param("", in_range(0.2, 1.0), default=0.5, doc="ISO 6358 subsonic index m")
 
     def check(self) -> str | None:
+        if self.flow != "laminar":
+            return self._check_physical()
         given = (self.restriction is not None, self.diameter is not None, self.length is not None)
         if all(given):
             return (f"pipe {self.name!r}: restriction, diameter and length over-determine it "
@@ -115,6 +130,16 @@ class PipeTable:
             return f"pipe {self.name!r}: give restriction, or both diameter and length"
         if self.restriction is not None and given[2]:
             return f"pipe {self.name!r}: give restriction or diameter + length, not both"
+        return None
+
+    def _check_physical(self) -> str | None:
+        if self.diameter is None or self.length is None:
+            return f"pipe {self.name!r}: flow = {self.flow!r} needs diameter and length"
+        if self.restriction is not None:
+            return (f"pipe {self.name!r}: flow = {self.flow!r} takes no restriction (its "
+                    f"laminar C_r follows from diameter and length, Eq. 2)")
+        if "valve" in self.flow and self.valve_C is None:
+            return f"pipe {self.name!r}: flow = {self.flow!r} needs valve_C"
         return None
 
 

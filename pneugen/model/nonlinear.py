@@ -57,13 +57,16 @@ def flow_term(C_r: sp.Expr, p_up: sp.Expr, p_down: sp.Expr, p_0: sp.Expr = S.p_0
     return C_r / 2 * ((p_up - p_0) ** 2 - (p_down - p_0) ** 2)
 
 
-def nonlinear_model() -> NonlinearModel:
-    """Build Eq. (1), corrected, with general A_s(z), V_s(z)."""
+def nonlinear_model(flow: sp.Expr | None = None) -> NonlinearModel:
+    """Build Eq. (1), corrected, with general A_s(z), V_s(z).
+
+    flow: Q = R T mdot from reservoir into spring; default Eq. (2) with C_r (`flow_term`), or
+    e.g. the symbol S.Q for a physical connection law (`model.flow`) substituted later."""
     zeta = S.z_0 + S.x - S.y
     zeta_dot = S.v - S.ydot
     Vs = S.V_s(zeta)
     dVs = sp.diff(S.V_s(S.z), S.z).subs(S.z, zeta)
-    Q = flow_term(S.C_r, S.p_r, S.p_s)
+    Q = flow_term(S.C_r, S.p_r, S.p_s) if flow is None else flow
     dps = S.n / Vs * (Q - (S.p_s - S.p_0) * dVs * zeta_dot)
     dpr = -S.n / S.V_r * Q
     f = (S.p_s - S.p_atm) * S.A_s(zeta) - S.c_s * zeta_dot

@@ -3,6 +3,10 @@
 `plant_function(rig)` is Eq. (1), corrected, with the rig's characteristic curves and parameters
 substituted: f(xi, u, C_r) -> dxi/dt, xi = (x, v, p_s, p_r) with absolute pressures, u = (y, ydot),
 C_r the open restriction (0 = all valves closed; pipes in parallel add).
+
+A rig with a physical connection law on any pipe (`Rig.physical`, `model.flow`) takes instead of
+C_r the vector w = (opening of each pipe in [0, 1], an extra laminar C_r): Q = sum_j w_j R T
+mdot_j(p_r, p_s) + w_extra/2 (p_r^2 - p_s^2) (the extra term carries C_r,opt).
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ import numpy as np
 from ..symbolic import sympy_to_casadi
 from . import symbols as S
 from .derivation import derive
+from .flow import R_AIR
+from .nonlinear import flow_term, nonlinear_model
 from .rigfile import Rig
 
 
@@ -29,6 +35,38 @@ def plant_expressions(rig: Rig):
     rhs = ca.vertcat(*[sympy_to_casadi(e, mapping, memo) for e in nl.rhs])
     force = sympy_to_casadi(nl.force, mapping, memo)
     return xi, u, cr, rhs, force
+
+
+def connection_flows(rig: Rig, p_r, p_s) -> list:
+    """R T mdot of each pipe from reservoir to spring, fully open (CasADi; Eq. 2 for laminar)."""
+    r = rig.file.rig
+    RT = R_AIR * r.temperature
+    p0 = rig.gas_datum
+    out = []
+    for p in rig.pipes:
+        if p.connection is None:
+            out.append(p.restriction / 2 * ((p_r - p0) ** 2 - (p_s - p0) ** 2))
+        else:
+            out.append(RT * p.connection.mass_flow(p_r, p_s, RT, r.air_viscosity))
+    return out
+
+
+def physical_plant_expressions(rig: Rig):
+    """(xi, u, w, rhs, force): Eq. (1) with Q = sum_j w_j Q_j + w_extra Eq. (2) (module doc)."""
+    ch = rig.characteristic
+    nl = nonlinear_model(flow=S.Q).with_characteristic(ch.area(), ch.volume())
+    npipe = len(rig.pipes)
+    xi, u, w = ca.SX.sym("xi", 4), ca.SX.sym("u", 2), ca.SX.sym("w", npipe + 1)
+    flows = connection_flows(rig, xi[3], xi[2])
+    Q = sum(w[j] * flows[j] for j in range(npipe))
+    Q = Q + flow_term(w[npipe], xi[3], xi[2], rig.gas_datum)
+    mapping = {sym: float(val) for sym, val in rig.values().items() if sym != S.C_r}
+    mapping.update({S.x: xi[0], S.v: xi[1], S.p_s: xi[2], S.p_r: xi[3], S.y: u[0], S.ydot: u[1],
+                    S.Q: Q})
+    memo: dict = {}
+    rhs = ca.vertcat(*[sympy_to_casadi(e, mapping, memo) for e in nl.rhs])
+    force = sympy_to_casadi(nl.force, mapping, memo)
+    return xi, u, w, rhs, force
 
 
 def plant_function(rig: Rig) -> ca.Function:

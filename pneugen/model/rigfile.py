@@ -23,6 +23,7 @@ from ..errors import ModelFileError
 from ..util import read_input
 from . import symbols as S
 from .characteristic import LinearCharacteristic, PolynomialCharacteristic
+from .flow import Connection
 from .pipe import restriction_from_size
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "nieto2011.toml"
@@ -41,6 +42,7 @@ class Pipe:
     name: str
     restriction: float  # C_r, m^5/(N s)
     diameter: float | None = None  # m, if known (Reynolds and Mach checks)
+    connection: Connection | None = None  # a physical law (flow != "laminar"), else Eq. 2
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,11 @@ class Rig:
     def gas_datum(self) -> float:
         """p_0: 0 for absolute pressure in the gas law, p_atm for the paper's literal reading."""
         return 0.0 if self.file.rig.gas_pressure == "absolute" else self.file.rig.atmospheric_pressure
+
+    @property
+    def physical(self) -> bool:
+        """True when any pipe has a physical flow law (the plant then takes valve openings)."""
+        return any(p.connection is not None for p in self.pipes)
 
     def pipe(self, name: str) -> Pipe:
         for p in self.pipes:
@@ -165,7 +172,11 @@ def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> 
         C_r = p.restriction
         if C_r is None:
             C_r = restriction_from_size(p.diameter, p.length, f.rig.air_viscosity)
-        pipes.append(Pipe(p.name, C_r, p.diameter))
+        conn = None
+        if p.flow != "laminar":
+            conn = Connection(p.flow, p.diameter, p.length, p.roughness, p.K_in, p.K_out,
+                              p.valve_C, p.valve_b, p.valve_m)
+        pipes.append(Pipe(p.name, C_r, p.diameter, conn))
     digest = hashlib.sha256(raw if raw is not None else text.encode()).hexdigest()
     rig = Rig(file=f, source=source, sha256=digest, characteristic=ch, pipes=tuple(pipes))
     stated = f.rig.static_gauge_pressure

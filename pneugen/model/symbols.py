@@ -26,6 +26,7 @@ z_0 = sp.Symbol("z_0", positive=True)  # static air-spring height, m
 V_r = sp.Symbol("V_r", positive=True)  # reservoir volume, m^3
 C_r = sp.Symbol("C_r", positive=True)  # pipe restriction coefficient, m^5/(N s)
 c_s = sp.Symbol("c_s", nonnegative=True)  # structural damping of the air spring, N s/m
+Q = sp.Symbol("Q", real=True)  # R T mdot into the spring of a physical connection law, Pa m^3/s
 D_p = sp.Symbol("D_p", positive=True)  # pipe diameter, m
 l_p = sp.Symbol("l_p", positive=True)  # pipe length, m
 

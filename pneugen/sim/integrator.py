@@ -58,16 +58,18 @@ def solve_nopivot(A, b):
 
 
 def sdirk3_step(rhs: ca.Function, h: float, newton: int = 2, name: str = "sdirk3") -> ca.Function:
-    """One step of Alexander's SDIRK3 for dx/dt = rhs(x, u, p), u = (y, ydot), p scalar.
+    """One step of Alexander's SDIRK3 for dx/dt = rhs(x, u, p), u = (y, ydot), p a parameter
+    vector (C_r, or the valve openings of a physical rig) interpolated linearly over the step.
 
     Returns F(x0, y0, yd0, y1, yd1, p0, p1) -> x1.
     """
-    nx = rhs.size1_in(0)
+    nx, npar = rhs.size1_in(0), rhs.size1_in(2)
     x0 = ca.SX.sym("x0", nx)
-    y0, yd0, y1, yd1, p0, p1 = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "p0", "p1"))
+    y0, yd0, y1, yd1 = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1"))
+    p0, p1 = ca.SX.sym("p0", npar), ca.SX.sym("p1", npar)
     xs = ca.SX.sym("xs", nx)
     us = ca.SX.sym("us", 2)
-    ps = ca.SX.sym("ps")
+    ps = ca.SX.sym("ps", npar)
     f_expr = rhs(xs, us, ps)
     J_expr = ca.jacobian(f_expr, xs)
     fJ = ca.Function("fJ", [xs, us, ps], [f_expr, J_expr])

@@ -26,7 +26,7 @@ from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from .excitation import ExcitationSeries
-from .plant import AssumptionReport, assumption_monitor, plant
+from .plant import AssumptionReport, assumption_monitor, plant, valve_inputs
 
 BLOCK = 5000
 
@@ -169,7 +169,10 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
     for j, target in enumerate(valve_targets(law.valves, acting, npipe)):
         op_next.append(op[j] + ca.fmin(ca.fmax(target - op[j], -rate), rate))
     C_end = sum(op_next[j] * C[j] for j in range(npipe))
-    xi_next = pl.step(xi, y0, yd0, y1, yd1, C_start, C_end)
+    if rig.physical:  # the openings themselves (sim.plant.valve_inputs)
+        xi_next = pl.step(xi, y0, yd0, y1, yd1, ca.vertcat(*op, 0.0), ca.vertcat(*op_next, 0.0))
+    else:
+        xi_next = pl.step(xi, y0, yd0, y1, yd1, C_start, C_end)
     state_next = ca.vertcat(xi_next, *es_next, cs_next, *line_next, *op_next)
     f = ca.Function("pneugen_loop_step", [X, y0, yd0, y1, yd1, nz, ftrue],
                     [state_next, ca.vertcat(xi[0], xi[2], xi[3], f_hat, valid, acting, C_start,
@@ -250,7 +253,7 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
                      seconds=time.perf_counter() - t0, stopped=stopped, v=xi_all[sl, 1],
                      healthy=out[8, sl] > 0.5)
     res.assumptions = assumption_monitor(rig, res.t, xi_all[sl], res.y, res.C_r,
-                                         _diameters(rig, res.pipe))
+                                         _diameters(rig, res.pipe), res.pipe)
     return res
 
 
@@ -276,14 +279,15 @@ def run_fixed(rig: Rig, ex: ExcitationSeries, C_r: np.ndarray, pipe: np.ndarray,
     last = n
     y_next = np.append(ex.y[1:], ex.y[-1])
     yd_next = np.append(ex.yd[1:], ex.yd[-1])
-    C_next = np.append(C_r[1:], C_r[-1])
+    W = valve_inputs(rig, C_r, pipe).T
+    W_next = np.column_stack([W[:, 1:], W[:, -1:]])
     state = pl.x0
     for i0 in range(0, n - 1, BLOCK):
         i1 = min(i0 + BLOCK, n - 1)
         m = i1 - i0
         Fm = F if m == BLOCK else pl.step.mapaccum(m)
         res = np.array(Fm(state, ex.y[None, i0:i1], ex.yd[None, i0:i1], y_next[None, i0:i1],
-                          yd_next[None, i0:i1], C_r[None, i0:i1], C_next[None, i0:i1])).T
+                          yd_next[None, i0:i1], W[:, i0:i1], W_next[:, i0:i1])).T
         xi[i0 + 1:i1 + 1] = res
         state = res[-1]
         k, msg = height_violation(rig, ex.t[i0 + 1:i1 + 1], xi[i0 + 1:i1 + 1, 0],
@@ -295,7 +299,8 @@ def run_fixed(rig: Rig, ex: ExcitationSeries, C_r: np.ndarray, pipe: np.ndarray,
     r = LoopResult(mode=mode, t=ex.t[sl], y=ex.y[sl], x=xi[sl, 0], pressures=xi[sl, 2:4],
                    C_r=C_r[sl], pipe=pipe[sl], f_hat=None, valid=None, f_true=ex.f_true[sl],
                    seconds=time.perf_counter() - t0, stopped=stopped, v=xi[sl, 1])
-    r.assumptions = assumption_monitor(rig, r.t, xi[sl], r.y, r.C_r, _diameters(rig, r.pipe))
+    r.assumptions = assumption_monitor(rig, r.t, xi[sl], r.y, r.C_r, _diameters(rig, r.pipe),
+                                       r.pipe)
     return r
 
 

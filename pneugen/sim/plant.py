@@ -18,21 +18,20 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..model.plant import equilibrium, plant_expressions
+from ..model.flow import R_AIR
+from ..model.plant import connection_flows, equilibrium, physical_plant_expressions, plant_expressions
 from ..model.rigfile import Rig
 from .integrator import hermite, sdirk3_step
-
-R_AIR = 287.05  # J/(kg K)
 
 
 @dataclass(frozen=True)
 class Plant:
     rig: Rig
-    rhs: ca.Function  # (xi, u, C_r) -> dxi
+    rhs: ca.Function  # (xi, u, C_r) -> dxi; physical rig: (xi, u, w) (`valve_inputs`)
     force: ca.Function  # (xi, u) -> spring force on the mass, N
     dt: float
     substeps: int
-    step: ca.Function  # one sample: (xi, y0, yd0, y1, yd1, C0, C1) -> xi
+    step: ca.Function  # one sample: (xi, y0, yd0, y1, yd1, C0, C1) -> xi (C0, C1: w if physical)
 
     @property
     def x0(self) -> np.ndarray:
@@ -41,14 +40,16 @@ class Plant:
 
 @functools.lru_cache(maxsize=16)
 def _build(rig: Rig, dt: float, substeps: int, newton: int) -> Plant:
-    xi, u, cr, rhs, force = plant_expressions(rig)
+    xi, u, cr, rhs, force = (physical_plant_expressions if rig.physical else plant_expressions)(rig)
     f = ca.Function("rig_rhs", [xi, u, cr], [rhs], ["xi", "u", "C_r"], ["dxi"])
+    npar = cr.numel()
     fo = ca.Function("rig_force", [xi, u], [force])
     h = dt / substeps
     sub = sdirk3_step(f, h, newton, "rig_substep")
     # one sample of dt made of `substeps` SDIRK steps, inputs interpolated inside the sample
     x0 = ca.SX.sym("x0", 4)
-    y0, yd0, y1, yd1, c0, c1 = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "C0", "C1"))
+    y0, yd0, y1, yd1 = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1"))
+    c0, c1 = ca.SX.sym("C0", npar), ca.SX.sym("C1", npar)
     x = x0
     for k in range(substeps):
         sa, sb = k / substeps, (k + 1) / substeps
@@ -65,14 +66,29 @@ def plant(rig: Rig, dt: float, substeps: int = 1, newton: int = 2) -> Plant:
     return _build(rig, float(dt), int(substeps), int(newton))
 
 
+def valve_inputs(rig: Rig, C_r: np.ndarray, pipe: np.ndarray) -> np.ndarray:
+    """The plant's parameter per sample, (n, n_par): C_r (laminar rig), or for a physical rig
+    w = (one-hot opening of `pipe`, an extra laminar C_r where pipe < 0, e.g. C_r,opt)."""
+    C_r = np.asarray(C_r, float)
+    if not rig.physical:
+        return C_r[:, None]
+    pipe = np.asarray(pipe)
+    w = np.zeros((len(pipe), len(rig.pipes) + 1))
+    for j in range(len(rig.pipes)):
+        w[:, j] = pipe == j
+    w[:, -1] = np.where(pipe < 0, C_r, 0.0)
+    return w
+
+
 def simulate_fixed(pl: Plant, y: np.ndarray, yd: np.ndarray, C_r: np.ndarray,
                    xi0: np.ndarray | None = None) -> np.ndarray:
-    """Open-loop run: excitation samples y, yd (n,), restriction C_r per sample (n,). -> (n, 4)."""
+    """Open-loop run: excitation samples y, yd (n,), restriction C_r per sample (n,), or the
+    plant's parameter per sample (n, n_par) (`valve_inputs`). -> (n, 4)."""
     n = len(y)
     F = pl.step.mapaccum(n - 1)
     x0 = pl.x0 if xi0 is None else np.asarray(xi0, float)
-    res = F(x0, y[None, :-1], yd[None, :-1], y[None, 1:], yd[None, 1:], C_r[None, :-1],
-            C_r[None, 1:])
+    W = np.asarray(C_r, float).reshape(n, -1).T
+    res = F(x0, y[None, :-1], yd[None, :-1], y[None, 1:], yd[None, 1:], W[:, :-1], W[:, 1:])
     return np.vstack([x0, np.array(res).T])
 
 
@@ -81,12 +97,14 @@ def simulate_reference(rig: Rig, excitation, t: np.ndarray, C_r: np.ndarray,
     """CVODES (BDF, variable step) with the excitation as a function of time, restarted at every
     change of C_r (piecewise constant per sample interval, as the loop applies it).
 
-    excitation: callable(t_sym: casadi SX) -> (y, ydot) expressions.
+    excitation: callable(t_sym: casadi SX) -> (y, ydot) expressions. C_r: (n,), or the plant's
+    parameter per sample (n, n_par) (`valve_inputs`, a physical rig).
     """
-    xi, u, cr, rhs, _ = plant_expressions(rig)
+    xi, u, cr, rhs, _ = (physical_plant_expressions if rig.physical else plant_expressions)(rig)
     ts = ca.SX.sym("t")
     y_e, yd_e = excitation(ts)
-    p = ca.SX.sym("p")
+    p = ca.SX.sym("p", cr.numel())
+    W = np.asarray(C_r, float).reshape(len(t), -1)
     scale = np.array([1e-3, 1e-2, 1e5, 1e5])
     xs = ca.SX.sym("xs", 4)
     ode = ca.substitute(rhs, ca.vertcat(xi, u, cr), ca.vertcat(xs * scale, y_e, yd_e, p)) / scale
@@ -94,7 +112,7 @@ def simulate_reference(rig: Rig, excitation, t: np.ndarray, C_r: np.ndarray,
     out = np.empty((len(t), 4))
     out[0] = x * scale
     # segments of constant C_r
-    change = np.flatnonzero(np.diff(C_r) != 0) + 1
+    change = np.flatnonzero(np.any(np.diff(W, axis=0) != 0, axis=1)) + 1
     bounds = [0, *change.tolist(), len(t) - 1]
     for a, b in zip(bounds[:-1], bounds[1:]):
         if b <= a:
@@ -102,7 +120,7 @@ def simulate_reference(rig: Rig, excitation, t: np.ndarray, C_r: np.ndarray,
         grid = t[a:b + 1]
         F = ca.integrator("ref", "cvodes", {"x": xs, "t": ts, "p": p, "ode": ode}, grid[0],
                           grid[1:], {"reltol": rtol, "abstol": rtol, "max_num_steps": 10**6})
-        res = np.array(F(x0=x, p=C_r[a])["xf"]).T
+        res = np.array(F(x0=x, p=W[a])["xf"]).T
         out[a + 1:b + 1] = res * scale
         x = res[-1]
     return out
@@ -133,11 +151,29 @@ class AssumptionReport:
         return out
 
 
+@functools.lru_cache(maxsize=16)
+def _flows_function(rig: Rig) -> ca.Function:
+    """(p_r, p_s) -> R T mdot of every pipe, fully open (model.plant.connection_flows)."""
+    pr, ps = ca.SX.sym("p_r"), ca.SX.sym("p_s")
+    return ca.Function("rig_flows", [pr, ps], [ca.vertcat(*connection_flows(rig, pr, ps))])
+
+
+def open_pipe_mass_flow(rig: Rig, xi: np.ndarray, pipe: np.ndarray) -> np.ndarray:
+    """|mdot| (kg/s) through the open pipe per sample of a physical rig (0 where pipe < 0)."""
+    q = np.array(_flows_function(rig).map(len(xi))(xi[None, :, 3], xi[None, :, 2]))
+    k = np.clip(pipe, 0, len(rig.pipes) - 1)
+    mdot = np.abs(q[k, np.arange(len(xi))]) / (R_AIR * rig.file.rig.temperature)
+    return np.where(pipe >= 0, mdot, 0.0)
+
+
 def assumption_monitor(rig: Rig, t: np.ndarray, xi: np.ndarray, y: np.ndarray,
-                       C_r: np.ndarray, diameters: np.ndarray | None) -> AssumptionReport:
+                       C_r: np.ndarray, diameters: np.ndarray | None,
+                       pipe: np.ndarray | None = None) -> AssumptionReport:
     """Reynolds and Mach numbers of the pipe flow and the height range along a run.
 
     diameters: the open pipe's diameter per sample (NaN where unknown or closed), or None.
+    pipe: the open pipe per sample; with a physical rig the flow is its law's (then only the
+    Mach number at the exit, held at the choke pressure, is checked: the law holds turbulent).
     """
     r = rig.file.rig
     ch = rig.characteristic
@@ -146,20 +182,23 @@ def assumption_monitor(rig: Rig, t: np.ndarray, xi: np.ndarray, y: np.ndarray,
     RT = R_AIR * r.temperature
     p0 = rig.gas_datum
     q = C_r / 2 * ((xi[:, 3] - p0) ** 2 - (xi[:, 2] - p0) ** 2)  # R T mdot
-    mdot = np.abs(q) / RT
+    physical = rig.physical and pipe is not None
+    mdot = open_pipe_mass_flow(rig, xi, pipe) if physical else np.abs(q) / RT
     re = mach = None
     lam_ok = mach_ok = None
     first = None
     if diameters is not None and np.any(np.isfinite(diameters)):
         D = diameters
         re_t = 4 * mdot / (math.pi * D * r.air_viscosity)
-        rho = np.minimum(xi[:, 2], xi[:, 3]) / RT
-        vel = mdot / (rho * math.pi * D**2 / 4)
-        mach_t = vel / math.sqrt(1.4 * RT)
+        flux = mdot / (math.pi * D**2 / 4)
+        p_exit = np.minimum(xi[:, 2], xi[:, 3])
+        if physical:
+            p_exit = np.maximum(p_exit, flux * math.sqrt(RT))
+        mach_t = flux * RT / p_exit / math.sqrt(1.4 * RT)
         re = float(np.nanmax(re_t))
         mach = float(np.nanmax(mach_t))
-        lam_ok, mach_ok = re <= 2300.0, mach <= 0.3
-        bad = (re_t > 2300.0) | (mach_t > 0.3)
+        lam_ok, mach_ok = (None if physical else re <= 2300.0), mach <= 0.3
+        bad = (mach_t > 0.3) if physical else (re_t > 2300.0) | (mach_t > 0.3)
         if np.any(bad):
             first = float(t[int(np.argmax(bad))])
     if not height_ok:
