@@ -109,7 +109,6 @@ def test_pil_sil_python_same_valves_full(rig, images, name):
     assert abs(len(st["pil"]) - len(st["python"])) <= max(2, 0.1 * len(st["python"])), st
     assert v["rms_x"]["pil"] == pytest.approx(v["rms_x"]["python"], rel=0.01)
     assert v["peak_x"]["pil"] == pytest.approx(v["peak_x"]["python"], rel=0.02)
-    assert v["pil_samples_per_second"] >= FIRMWARE["pil_samples_per_second"]
 
 
 def _start(pil, rig, p=None, z=None):

@@ -4,7 +4,8 @@ Python plant.
 Transport: semihosting file I/O on two named pipes in a temporary folder (QEMU's working
 directory): `pil_to_fw` (16-byte samples) and `pil_from_fw` (type word + fixed frames), see
 firmware/src/pil_protocol.h. Pipes keep bytes in order and never drop them; every read has a
-timeout and a check that QEMU is alive, and QEMU is stopped in a `finally` (terminate, then
+timeout; QEMU's exit is seen as the pipe's end of file after everything it wrote (a fatal
+frame) has been read, and QEMU is stopped in a `finally` (terminate, then
 kill), so no run hangs or leaves a process behind.
 
 Instruction counts: QEMU runs with `-icount shift=0`, one instruction per nanosecond of virtual
@@ -146,7 +147,8 @@ class PilSession:
         """Up to n bytes (exactly n unless at_least is given: then at least that many).
         Spins on the non-blocking pipe for up to SPIN seconds (the answer usually comes within
         tens of microseconds; a sleeping select would add a wake-up to every sample), then
-        waits in select, checking that QEMU is alive, until the timeout."""
+        waits in select until the timeout; at end of file (the firmware exited, its last frame
+        read) reports QEMU's exit."""
         buf = b""
         need = n if at_least is None else at_least
         t_spin = time.perf_counter() + SPIN
@@ -168,12 +170,20 @@ class PilSession:
                 self._alive("mid-run")
                 raise PilError(f"no answer from the firmware within {timeout:g} s "
                                f"after {self.samples} samples")
-            if chunk == b"":  # no writer (yet, or any more): let QEMU decide
-                self._alive("mid-run")
+            if chunk == b"":  # end of file: no writer (yet, or any more)
+                if self.proc is not None and self.proc.poll() is not None:
+                    try:  # QEMU exited: read what it wrote before, then report its exit
+                        chunk = os.read(self.fd_in, n - len(buf))
+                    except BlockingIOError:
+                        chunk = b""
+                    if chunk:
+                        buf += chunk
+                        continue
+                    self._alive("mid-run")
                 time.sleep(0.001)
                 continue
+            # data or the writer's exit wake the select; a dead QEMU shows as end of file
             select.select([self.fd_in], [], [], min(left, 0.5))
-            self._alive("mid-run")
         return buf
 
     def _read_hello(self, timeout: float) -> Hello:
