@@ -143,4 +143,14 @@ class SwitchingController:
 
     def best_pipe(self, f: float) -> int:
         """The rule without hysteresis, for one frequency (Hz)."""
-        return int(self._best(np.array([f]), NumpyOps)[0]) if len(self.pipes) > 1 else 0
+        return int(self.best_pipes(np.array([f]))[0])
+
+    def best_pipes(self, f: np.ndarray) -> np.ndarray:
+        """`best_pipe` over an array of frequencies (Hz), -1 where f is not finite."""
+        f = np.asarray(f, float)
+        ok = np.isfinite(f)
+        if len(self.pipes) == 1:
+            return np.where(ok, 0, -1)
+        with np.errstate(invalid="ignore"):
+            best = np.asarray(self._best(np.where(ok, f, 0.0), NumpyOps), float)
+        return np.where(ok, best.astype(int), -1)

@@ -42,8 +42,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
-import scipy.signal as ssig
 
 from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
@@ -94,12 +92,21 @@ def _split_iw(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array(pr[::-1] or [0.0]), np.array(pim[::-1] or [0.0])
 
 
+def _ss2tf(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Numerators (one per state) and denominator of (sI - A)^-1 b, as scipy.signal.ss2tf with
+    C = I, D = 0 (the same numpy.poly operations, without importing scipy.signal)."""
+    den = np.poly(A)
+    num = np.array([np.poly(A - np.outer(b, np.eye(len(b))[k])) + (0.0 - 1) * den
+                    for k in range(len(b))])
+    return num, den
+
+
 def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float) -> OmegaPoly:
     """The Re/Im polynomials of X(i omega) = (i omega I - A)^-1 (b_y + i omega b_yd), one per
     state of A (state space in any units; `omega` normalised by omega_ref)."""
     n = A.shape[0]
-    num_y, den = ssig.ss2tf(A, B[:, [0]], np.eye(n), np.zeros((n, 1)))
-    num_yd, _ = ssig.ss2tf(A, B[:, [1]], np.eye(n), np.zeros((n, 1)))
+    num_y, den = _ss2tf(A, B[:, 0])
+    num_yd, _ = _ss2tf(A, B[:, 1])
     deg = len(den) - 1
     # in normalised s_n = s / omega_ref: p_k s^k = (p_k omega_ref^k) s_n^k
     pw = omega_ref ** np.arange(deg + 1)[::-1]
@@ -171,6 +178,8 @@ class TransientDesign:
 def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1000.0
            ) -> TransientDesign:
     """The law's matrices for the rig (the controller's rig: the file's, or the start-up mass)."""
+    import scipy.linalg as sla  # heavy: only where the design is built
+
     cfg = cfg or rig.file.controller
     fs = float(sample_rate)
     dt = 1.0 / fs

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import functools
 
-import control
 import numpy as np
 import sympy as sp
 
@@ -78,6 +77,8 @@ def linear_matrices(rig: Rig, C_r: float) -> tuple[np.ndarray, np.ndarray]:
 def state_space(rig: Rig, C_r: float) -> control.StateSpace:
     """The linearised rig as a python-control system, input y, output x (derivative input removed)."""
     mats = [np.array(f(*_args(rig, C_r)), float) for f in _matrices()]
+    import control  # heavy (scipy.signal, matplotlib): only here
+
     return control.ss(*mats)
 
 

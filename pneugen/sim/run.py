@@ -150,7 +150,7 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
     ctl = SwitchingController(rig, sample_rate=fs)  # the rule for the true plant
     want = None
     if np.any(np.isfinite(ex.f_true)):
-        want = np.array([ctl.best_pipe(f) if np.isfinite(f) else -1 for f in ex.f_true[::1]])
+        want = ctl.best_pipes(ex.f_true)
     names = [p.name for p in rig.pipes]
     initial = names.index(sc.file.loop.initial_pipe) if sc.file.loop.initial_pipe else ctl.safe
     results = {}

@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
 import sympy as sp
 
@@ -95,6 +94,8 @@ def _free_response(G: sp.Expr, rig: Rig, C_r: float, e0, e1, e2, t: np.ndarray,
     num = TR.laplace_ic_terms(a, [e0, e1, e2])
     num_c = [float(c) for c in sp.Poly(sp.expand(num), S.s).all_coeffs()]
     den_c = list(reversed(a))
+    import control  # heavy (scipy.signal, matplotlib): only here
+
     sys = control.tf(num_c, den_c)
     _, yout = control.impulse_response(sys, T=t)
     return np.asarray(yout).ravel()
