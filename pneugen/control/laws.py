@@ -59,15 +59,3 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
 
     return LoopLaw("transient", tl.initial_state(), [c.valves for c in tl.d.configs],
                    list(tl.restrictions()), tl.paper.safe, step_t)
-
-
-def valve_targets(valves: list, config, n_pipes: int):
-    """Per pipe 1.0/0.0: is its valve open in the (symbolic) configuration?"""
-    out = []
-    for j in range(n_pipes):
-        v = 0.0
-        for k, mask in enumerate(valves):
-            if mask & (1 << j):
-                v = v + ca.if_else(config == k, 1.0, 0.0)
-        out.append(v)
-    return out

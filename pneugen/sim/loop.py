@@ -21,12 +21,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..control.laws import LoopLaw, loop_law, valve_targets
+from ..control.laws import LoopLaw, loop_law
 from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from .excitation import ExcitationSeries
+from .harness import Harness, harness
 from .plant import AssumptionReport, assumption_monitor, plant
+from .sensors import lvdt_adc, pressure_adc
 
 BLOCK = 5000
 
@@ -105,78 +107,70 @@ def truncate_at_height_limit(rig: Rig, r: "LoopResult") -> "LoopResult":
     return r
 
 
-def _measure(v, sens):
-    """LVDT ADC in CasADi: clip to +-range and round to the LSB."""
-    if sens.lvdt_bits <= 0:
-        return v
-    lsb = 2 * sens.lvdt_range / 2**sens.lvdt_bits
-    q = ca.floor((v + sens.lvdt_range) / lsb + 0.5)
-    return ca.fmin(ca.fmax(q, 0.0), 2**sens.lvdt_bits - 1) * lsb - sens.lvdt_range
+def config_masks(law: LoopLaw, config):
+    """The valve mask of a (symbolic) configuration index."""
+    return sum(ca.if_else(config == k, float(m), 0.0) for k, m in enumerate(law.valves))
 
 
-def _measure_pressure(p_gauge, sens):
-    """Pressure-gauge ADC in CasADi: 0 .. pressure_range, rounded to the LSB."""
-    if sens.pressure_bits <= 0:
-        return p_gauge
-    lsb = sens.pressure_range / 2**sens.pressure_bits
-    q = ca.floor(p_gauge / lsb + 0.5)
-    return ca.fmin(ca.fmax(q, 0.0), 2**sens.pressure_bits - 1) * lsb
+def mask_config(law: LoopLaw, mask):
+    """The configuration index of a (symbolic) valve mask (the safe one if none matches)."""
+    out = float(law.safe)
+    for k, m in enumerate(law.valves):
+        out = ca.if_else(mask == m, float(k), out)
+    return out
 
 
-def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: str,
-                     oracle: bool, delay: int = 0, valve_time: float = 0.0
-                     ) -> tuple[ca.Function, int]:
-    """One sample of the closed loop as a CasADi Function.
-
-    state = [xi (4), estimator state, law state, valve command delay line (delay), valve
-    openings (n_pipes)]
-    inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
-    outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
-    step start, v_k, the law's health (1 for the paper law))
-    """
-    dt = 1.0 / est.cfg.sample_rate
-    pl = plant(rig, dt)
-    ne = est.layout.size
-    nc = len(law.state0)
-    npipe = len(rig.pipes)
-    nx = 4 + ne + nc + delay + npipe
-    X = ca.SX.sym("state", nx)
-    y0, yd0, y1, yd1, nz, ftrue = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "n", "f_true"))
-    xi = X[0:4]
-    es = X[4:4 + ne]
-    cs = X[4 + ne:4 + ne + nc]
-    line = X[4 + ne + nc:4 + ne + nc + delay]
-    op = X[4 + ne + nc + delay:]
+def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bool
+                      ) -> tuple[ca.Function, int]:
+    """The Python controller behind the counts interface: (state, counts [measured, LVDT,
+    pressure], f_true) -> (state_next, [valve mask, f_hat, valid, configuration, healthy]).
+    Counts -> SI is `sim.sensors.Adc.to_si` (the C API's constants come from it too)."""
+    ne, nc = est.layout.size, len(law.state0)
+    X = ca.SX.sym("ctl", ne + nc)
+    q = ca.SX.sym("counts", 3)
+    ftrue = ca.SX.sym("f_true")
     sens = rig.file.sensors
-    lvdt = _measure(xi[0] + (nz if measured == "response" else 0.0), sens)
-    m = lvdt if measured == "response" else _measure(y0 + nz, sens)
-    p_meas = _measure_pressure(xi[2] - rig.file.rig.atmospheric_pressure, sens)
-    es_next, outs = est.step([es[i] for i in range(ne)], m, CasadiOps)
+    la, pa = lvdt_adc(sens), pressure_adc(sens)
+    m, lvdt = la.to_si(q[0], ca.if_else), la.to_si(q[1], ca.if_else)
+    p_meas = pa.to_si(q[2], ca.if_else)
+    es_next, outs = est.step([X[i] for i in range(ne)], m, CasadiOps)
     f_hat, valid = outs[0], outs[1]
     if oracle:
         # the true frequency is NaN where the excitation has none (NaN > 0 is false)
         f_in, v_in = ftrue, ca.if_else(ftrue > 0.0, 1.0, 0.0)
     else:
         f_in, v_in = f_hat, valid
-    cs_next, config, healthy = law.step(cs, f_in, v_in, lvdt, p_meas)
-    # the valves act on the command `delay` samples old
-    acting = line[0] if delay else config
-    line_next = [line[i] for i in range(1, delay)] + [config] if delay else []
-    C = [p.restriction for p in rig.pipes]
-    C_start = sum(op[j] * C[j] for j in range(npipe))
-    rate = 1.0 if valve_time <= 0 else min(1.0, dt / valve_time)
-    op_next = []
-    for j, target in enumerate(valve_targets(law.valves, acting, npipe)):
-        op_next.append(op[j] + ca.fmin(ca.fmax(target - op[j], -rate), rate))
-    C_end = sum(op_next[j] * C[j] for j in range(npipe))
-    xi_next = pl.step(xi, y0, yd0, y1, yd1, C_start, C_end)
-    state_next = ca.vertcat(xi_next, *es_next, cs_next, *line_next, *op_next)
-    f = ca.Function("pneugen_loop_step", [X, y0, yd0, y1, yd1, nz, ftrue],
-                    [state_next, ca.vertcat(xi[0], xi[2], xi[3], f_hat, valid, acting, C_start,
-                                            xi[1], healthy)],
+    cs_next, config, healthy = law.step(X[ne:], f_in, v_in, lvdt, p_meas)
+    out = ca.vertcat(config_masks(law, config), f_hat, valid, config, healthy)
+    f = ca.Function("pneugen_python_controller", [X, q, ftrue], [ca.vertcat(*es_next, cs_next), out],
+                    ["state", "counts", "f_true"], ["state_next", "out"])
+    return f, ne + nc
+
+
+def closed_loop_step(hs: Harness, ctl: ca.Function, nctl: int, law: LoopLaw
+                     ) -> tuple[ca.Function, int]:
+    """One sample of the closed loop as a CasADi Function: harness.sense -> counts ->
+    controller -> valve mask -> harness.advance (the Functions inlined).
+
+    state = [harness state h, controller state]
+    inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
+    outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
+    step start, v_k, the law's health (1 for the paper law))
+    """
+    nh = hs.size
+    X = ca.SX.sym("state", nh + nctl)
+    u = [ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "n", "f_true")]
+    h, cs, exo = X[:nh], X[nh:], ca.vertcat(*u[:5])
+    counts = hs.sense(h, exo)
+    cs_next, out = ctl(cs, counts, u[5])
+    h_next, diag = hs.advance(h, exo, out[0])
+    f = ca.Function("pneugen_loop_step", [X, *u],
+                    [ca.vertcat(h_next, cs_next),
+                     ca.vertcat(h[0], h[2], h[3], out[1], out[2], mask_config(law, diag[1]),
+                                diag[0], h[1], out[4])],
                     ["state", "y0", "yd0", "y1", "yd1", "noise", "f_true"],
                     ["state_next", "out"])
-    return f, nx
+    return f, nh + nctl
 
 
 def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
@@ -185,12 +179,6 @@ def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
     ins = [ca.MX.sym("x0", nx)] + [ca.MX.sym(f"u{i}", 1, m) for i in range(6)]
     states, outs = F(*ins)
     return ca.Function(f"loop_block_{m}", ins, [states[:, -1], outs])
-
-
-def _initial_loop_state(rig, est, law: LoopLaw, pl, delay: int) -> np.ndarray:
-    op = np.array([1.0 if law.valves[law.safe] & (1 << j) else 0.0
-                   for j in range(len(rig.pipes))])
-    return np.concatenate([pl.x0, est.initial_state(), law.state0, np.full(delay, law.safe), op])
 
 
 def controller_reference(rig: Rig) -> tuple[float, float]:
@@ -214,11 +202,13 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     lw = loop_law(crig, est.cfg.sample_rate, law, reference=controller_reference(rig),
                   design_rig=design_rig)
     delay = int(round(cfg.valve_delay * est.cfg.sample_rate))
-    pl = plant(rig, 1.0 / est.cfg.sample_rate)
-    f, nx = closed_loop_step(rig, est, lw, measured, oracle, delay, cfg.valve_time)
+    hs = harness(rig, 1.0 / est.cfg.sample_rate, delay, cfg.valve_time, measured)
+    ctl, nctl = python_controller(rig, est, lw, oracle)
+    f, nx = closed_loop_step(hs, ctl, nctl, lw)
     n = len(ex.t)
     out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy
-    state = _initial_loop_state(rig, est, lw, pl, delay)
+    state = np.concatenate([hs.initial_state(lw.valves[lw.safe]), est.initial_state(),
+                            lw.state0])
     stopped = None
     blk = _block_function(f, nx, BLOCK)
     y_next = np.append(ex.y[1:], ex.y[-1])
