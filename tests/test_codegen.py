@@ -201,7 +201,7 @@ def test_init_refuses_implausible_readings(rig, libs):
     assert lib.model_sha256 == rig.sha256
 
 
-@pytest.mark.parametrize("name", ["fig8", "fig9"])
+@pytest.mark.parametrize("name", ["fig8", "fig9", "fig8_lvdt", "fig9_lvdt"])
 def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
     from pneugen.sim.excitation import build_excitation
     from pneugen.sim.loop import run_closed
@@ -214,7 +214,10 @@ def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
     # the C starts up from the quantised static reading (as the firmware does): so does Python
     py = run_closed(rig, ex, sc.file.loop.measured, False, startup_rig(rig), design_rig=rig)
     dt = 1.0 / rig.estimator.sample_rate
-    for real in ("double", "float"):
+    # float on the LVDT channel: the transient law's float decisions diverge from the double
+    # ones (measured before and after issue 11: fig8_lvdt rms -1.9 %, peak -14 %; fig9_lvdt
+    # rms -1.6 %, 63 % of samples the same pipe): only the double build is compared there
+    for real in ("double",) if name.endswith("_lvdt") else ("double", "float"):
         c = libs[real].loop(ex, sc.file.loop.measured)
         ts_py, ts_c = py.switch_times(), c.switch_times()
         sel = py.t >= 1.0
@@ -233,6 +236,36 @@ def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
             assert abs(len(ts_c) - len(ts_py)) <= max(2, 0.1 * len(ts_py))
             assert np.mean(c.pipe == py.pipe) >= 0.95
             assert ts_c[:1] == ts_py[:1] or abs(ts_c[0] - ts_py[0]) <= dt + 1e-9
+
+
+@pytest.mark.parametrize("name", ["fig8", "fig9_lvdt"])
+def test_thin_c_driver_equals_the_generic_driver(rig, libs, name):
+    """The C fast path (generated harness + pneugen_step_counts in sil_driver.c) == the generic
+    driver (sim.harness.run_loop) with the same library as the controller, every sample."""
+    import dataclasses
+
+    from pneugen.codegen.generate import controller_layout
+    from pneugen.sim.excitation import build_excitation
+    from pneugen.sim.harness import run_loop
+    from pneugen.sim.loop import loop_harness, loop_result
+    from pneugen.sim.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
+    ex = build_excitation(sc, rig, rig.estimator.sample_rate)
+    n = 20000
+    ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
+                             f_true=ex.f_true[:n])
+    _, valves, safe = controller_layout(rig)
+    meas = sc.file.loop.measured
+    for real in ("double", "float"):
+        fast = libs[real].loop(ex, meas)
+        libs[real].start()
+        rec = run_loop(loop_harness(rig, meas), libs[real], ex, valves[safe])
+        slow = loop_result(rig, ex, rec, "generic", valves, safe, 0.0)
+        np.testing.assert_array_equal(slow.pipe, fast.pipe)
+        np.testing.assert_array_equal(slow.x, fast.x)
+        np.testing.assert_array_equal(slow.f_hat, fast.f_hat)
+        np.testing.assert_array_equal(slow.healthy, fast.healthy)
 
 
 def test_chirp_estimator_generates_and_matches(tmp_path, model_text):

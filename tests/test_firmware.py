@@ -99,11 +99,13 @@ def test_pil_sil_python_same_valves_fig8_short(rig, images):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["fig8", "fig9"])
+@pytest.mark.parametrize("name", ["fig8", "fig9", "fig8_lvdt", "fig9_lvdt"])
 def test_pil_sil_python_same_valves_full(rig, images, name):
     v = verify_chain(rig, SC / f"{name}.toml", images["pil"].elf)
     assert v["pil_sil_same_pipe_every_sample"] and v["pil_sil_f_hat_bit_identical"], v
     assert v["sil_double_python_same_pipe_every_sample"], v
+    if name.endswith("_lvdt"):
+        return  # float and double diverge on the LVDT channel (test_codegen, measured numbers)
     # float against double: the same closed-loop result (a near-tie may flip one decision)
     st = v["switch_times"]
     assert abs(len(st["pil"]) - len(st["python"])) <= max(2, 0.1 * len(st["python"])), st

@@ -257,3 +257,34 @@ def test_eq20_21_predict_the_simulated_transient(rig, name):
     if name == "fig10b":  # the print's two initial conditions miss the pressure state
         rel_p = np.sqrt(np.mean((tr.x_eq20_printed - tr.x_sim) ** 2)) / np.sqrt(np.mean(tr.x_sim ** 2))
         assert rel_p > 10 * rel
+
+
+def test_generic_driver_equals_the_python_fast_path():
+    """harness + the Python controller one sample at a time (sim.harness.run_loop) == the
+    mapaccum loop (sim.loop.run_closed), every sample."""
+    import dataclasses
+
+    from pneugen.identify.mass import startup_rig
+    from pneugen.model.rigfile import load_rig
+    from pneugen.sim.excitation import build_excitation
+    from pneugen.sim.harness import run_loop
+    from pneugen.sim.loop import PythonCounts, loop_harness, loop_result, run_closed
+    from pneugen.sim.scenario import load_scenario
+
+    rig = load_rig()
+    for name in ("fig8", "fig8_lvdt"):
+        sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
+        ex = build_excitation(sc, rig, rig.estimator.sample_rate)
+        n = 3000
+        ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
+                                 f_true=ex.f_true[:n])
+        meas = sc.file.loop.measured
+        fast = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
+        pc = PythonCounts(rig, False, startup_rig(rig), design_rig=rig)
+        rec = run_loop(loop_harness(rig, meas), pc, ex, pc.law.valves[pc.law.safe])
+        slow = loop_result(rig, ex, rec, "generic", pc.law.valves, pc.law.safe, 0.0)
+        np.testing.assert_array_equal(slow.pipe, fast.pipe)
+        np.testing.assert_array_equal(slow.x, fast.x)
+        np.testing.assert_array_equal(slow.C_r, fast.C_r)
+        np.testing.assert_array_equal(slow.f_hat, fast.f_hat)
+        np.testing.assert_array_equal(slow.healthy, fast.healthy)

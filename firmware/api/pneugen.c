@@ -1,6 +1,8 @@
 /* pneugen C API (see pneugen.h). Hand-written; composes the generated functions. */
 #include "pneugen.h"
 
+#include <math.h>
+
 #include "pneugen_controller.h"
 #include "pneugen_estimator.h"
 #include "pneugen_init.h"
@@ -124,6 +126,18 @@ int pneugen_init_counts(int32_t pressure_sum, int32_t lvdt_sum, int32_t n, pneug
   p = (casadi_real)pressure_sum * inv_n * PNEUGEN_PRESSURE_LSB;
   x = (casadi_real)(lvdt_sum - n * PNEUGEN_LVDT_ZERO_COUNTS) * inv_n * PNEUGEN_LVDT_LSB;
   return pneugen_init(p, PNEUGEN_HEIGHT_NOMINAL + x, info);
+}
+
+static casadi_real reading(int32_t counts, int32_t top, casadi_real si) {
+  return (counts <= 0 || counts >= top) ? (casadi_real)NAN : si;
+}
+
+int pneugen_step_counts(int32_t measured, int32_t lvdt, int32_t pressure, pneugen_out_t *out) {
+  const int32_t lvdt_top = (int32_t)((1L << PNEUGEN_LVDT_BITS) - 1);
+  const int32_t p_top = (int32_t)((1L << PNEUGEN_PRESSURE_BITS) - 1);
+  return pneugen_step(reading(measured, lvdt_top, pneugen_lvdt_from_counts(measured)),
+                      reading(lvdt, lvdt_top, pneugen_lvdt_from_counts(lvdt)),
+                      reading(pressure, p_top, pneugen_pressure_from_counts(pressure)), out);
 }
 
 int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out) {

@@ -52,6 +52,10 @@ int pneugen_init_counts(int32_t pressure_sum, int32_t lvdt_sum, int32_t n, pneug
 casadi_real pneugen_lvdt_from_counts(int32_t counts);     /* m, displacement */
 casadi_real pneugen_pressure_from_counts(int32_t counts); /* Pa, gauge */
 
+/* One sample from ADC counts: the estimator's channel, the LVDT and the pressure sensor; a count
+ * on a rail (0 or 2^bits - 1) is no reading (NaN below). The one counts -> SI conversion. */
+int pneugen_step_counts(int32_t measured, int32_t lvdt, int32_t pressure, pneugen_out_t *out);
+
 /* One sample: `sample` is the estimator's measured channel (m: the LVDT's displacement on the
  * rig), `lvdt` the LVDT's displacement (m) and `p_gauge` the spring's gauge pressure (Pa), read
  * by the transient law's observer (the paper law ignores them). NaN marks a failed reading.

@@ -83,18 +83,11 @@ static void run(hal_report_t *r, uint32_t start) {
   pneugen_out_t o;
   uint32_t faults = 0, valves;
   int32_t z = hal_read_lvdt(), pc = hal_read_pressure(), mc = hal_read_measured();
-  casadi_real sample, lvdt, pressure;
-  if (mc <= 0 || mc >= LVDT_MAX) {
-    faults |= APP_FAULT_SENSOR_RANGE;
-    sample = (casadi_real)NAN; /* the estimator stops its windows and flags the estimate */
-  } else {
-    sample = pneugen_lvdt_from_counts(mc);
-  }
-  lvdt = (z <= 0 || z >= LVDT_MAX) ? (casadi_real)NAN : pneugen_lvdt_from_counts(z);
-  /* a pressure at a rail is no reading: the transient law's observer skips it and the valves
-   * follow the paper law until it has recovered (the estimator does not need the pressure) */
-  pressure = (pc <= 0 || pc >= PRESSURE_MAX) ? (casadi_real)NAN : pneugen_pressure_from_counts(pc);
-  pneugen_step(sample, lvdt, pressure, &o);
+  /* a count on a rail is no reading (NaN in pneugen_step_counts): a measured channel there
+   * stops the estimator's windows (a fault); a pressure there, the transient law's observer
+   * skips it and the valves follow the paper law until it has recovered */
+  if (mc <= 0 || mc >= LVDT_MAX) faults |= APP_FAULT_SENSOR_RANGE;
+  pneugen_step_counts(mc, z, pc, &o);
   if (!o.sample_good && !(faults & APP_FAULT_SENSOR_RANGE)) {
     if (++s.stuck >= PNEUGEN_FW_STUCK_FAULT_SAMPLES) faults |= APP_FAULT_SENSOR_STUCK;
   } else {

@@ -4,7 +4,8 @@ Host SIL libraries (cached under build/sil/<hash>/):
 - float: the committed float-clean sources in generated/ + the C API + the SIL driver;
 - double: the same functions generated again with casadi_real = double (not float-cleaned) +
   the same C API, the reference build;
-both linked with the rig plant generated in double (host only) for the closed loop.
+the closed loop's rig side is the harness (`sim.harness`) generated in double, host only, in a
+library of its own (`harness_library`: one per plant, valve delay and measured channel).
 
 Flags: -std=c99 -O2 -Wall -Wextra -Werror -Wdouble-promotion -Wfloat-conversion, and
 -ffp-contract=off everywhere results are compared bit for bit (no fused multiply-adds).
@@ -23,6 +24,7 @@ import casadi as ca
 
 from ..errors import PneugenError, ToolMissingError
 from ..model.rigfile import Rig
+from ..sim.harness import Harness
 from .generate import API_DIR, DEFAULT_OUT, ROOT, CodegenConfig, emit
 
 CSRC = Path(__file__).resolve().parent / "csrc"
@@ -48,19 +50,29 @@ def run(cmd: list[str], what: str) -> str:
     return cp.stdout
 
 
-def plant_source(rig: Rig, out_dir: Path, dt: float) -> Path:
-    """The rig plant step (SDIRK3, `sim.plant`) as double C, host only."""
-    from ..sim.plant import plant
-
-    f = plant(rig, dt).step
-    f = ca.Function("pneugen_plant_step", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
+def harness_library(hs: Harness, cache: Path | None = None) -> Path:
+    """The harness's sense and advance (`sim.harness`) as double C in a host shared library
+    (cached under build/sil/harness/<hash>/); the SIL driver calls them through pointers."""
+    cc = tool("gcc", "gcc")
     opts = {"casadi_real": "double", "casadi_int": "int", "with_header": True, "with_mem": False,
-            "with_export": False, "include_math": True, "prefix": "pneugen_plant_",
+            "with_export": False, "include_math": True, "prefix": "pneugen_harness_",
             "verbose": False}
-    cg = ca.CodeGenerator("pneugen_plant.c", opts)
-    cg.add(f)
-    cg.generate(str(out_dir) + os.sep)
-    return Path(out_dir) / "pneugen_plant.c"
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("pneugen_harness.c", opts)
+        cg.add(hs.sense)
+        cg.add(hs.advance)
+        cg.generate(tmp + os.sep)
+        c = Path(tmp) / "pneugen_harness.c"
+        out = Path(cache or ROOT / "build" / "sil" / "harness") / _key(c.read_bytes()) / \
+            "libpneugen_harness.so"
+        if out.exists():
+            return out
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp_so = out.with_suffix(".so.tmp")
+        run([cc, "-std=c99", "-O3", "-march=native", "-ffp-contract=off", "-fPIC", "-shared", "-w",
+             str(c), "-lm", "-o", str(tmp_so)], "compiling the harness")
+        os.replace(tmp_so, out)
+        return out
 
 
 def _key(*parts) -> str:
@@ -86,8 +98,6 @@ def sil_library(rig: Rig, real: str = "float", gen_dir: Path = DEFAULT_OUT,
                     shutil.copy(f, src / f.name)
         else:
             emit(rig, src, CodegenConfig(real="double"))
-        dt = 1.0 / rig.estimator.sample_rate
-        plant_source(rig, src, dt)
         files = sorted(p for p in src.iterdir() if p.suffix in (".c", ".h"))
         key = _key(real, *[p.read_bytes() for p in files],
                    *[p.read_bytes() for p in sorted(API_DIR.glob("*"))],
@@ -103,11 +113,8 @@ def sil_library(rig: Rig, real: str = "float", gen_dir: Path = DEFAULT_OUT,
             run([cc, *flags, "-fPIC", f"-I{src}", f"-I{API_DIR}", "-c", str(c), "-o", str(o)],
                 f"compiling {c.name} ({real})")
             objs.append(str(o))
-        po = src / "pneugen_plant.o"
-        run([cc, "-std=c99", "-O3", "-march=native", "-ffp-contract=off", "-fPIC", "-w", "-c",
-             str(src / "pneugen_plant.c"), "-o", str(po)], "compiling the plant")
         tmp_so = out.with_suffix(".so.tmp")
-        run([cc, "-shared", *objs, str(po), "-lm", "-o", str(tmp_so)], "linking the SIL library")
+        run([cc, "-shared", *objs, "-lm", "-o", str(tmp_so)], "linking the SIL library")
         os.replace(tmp_so, out)
         return out
 

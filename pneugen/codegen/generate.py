@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from .. import __version__
+from ..config.timing import Timing
 from ..control.switching import SwitchingController
 from ..control.transient import TransientLaw
 from ..errors import ModelFileError, PneugenError
@@ -37,6 +38,7 @@ from ..estimators.windowed import WindowedEstimator
 from ..identify.mass import mod2_layout, static_reading_function
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
+from ..sim.sensors import lvdt_adc, pressure_adc
 from .floatclean import float_clean, float_clean_problems, void_unused
 
 PKG = Path(__file__).resolve().parents[1]
@@ -46,7 +48,7 @@ API_DIR = ROOT / "firmware" / "api"
 # the sources whose change changes what is generated (their hash goes into pneugen_model.h)
 GENERATOR_SOURCES = ("model", "estimators", "control", "identify", "codegen/generate.py",
                      "codegen/floatclean.py", "symbolic.py", "schema.py", "sim/sensors.py",
-                     "firmware/config.py")
+                     "firmware/config.py", "config")
 MIN_WINDOW_SAMPLES = 16
 
 
@@ -151,89 +153,93 @@ def _array(name: str, values, real: str, dims: str = "") -> str:
     return f"static const casadi_real {name}{dims} = {{{vals}}};"
 
 
-def model_header(rig: Rig, real: str, gen_hash: str, prefix: str = "pneugen_") -> str:
-    est = WindowedEstimator(rig.estimator)
-    ctl = SwitchingController(rig, sample_rate=rig.estimator.sample_rate)
-    ctl_init, ctl_valves, ctl_safe = controller_layout(rig)
-    cc = rig.file.controller
+def _provenance(rig: Rig, real: str, gen_hash: str, P: str) -> list[str]:
+    return [f"#ifndef {P}MODEL_H", f"#define {P}MODEL_H", "",
+            "#ifndef casadi_real", f"#define casadi_real {real}", "#endif", "",
+            "/* what these sources were generated from */",
+            f'#define {P}MODEL_NAME "{rig.file.rig.name or Path(rig.source).stem}"',
+            f'#define {P}MODEL_SHA256 "{rig.sha256}"',
+            f'#define {P}GENERATOR_SHA256 "{gen_hash}"',
+            f'#define {P}CASADI_VERSION "{ca.__version__}"',
+            f'#define {P}PNEUGEN_VERSION "{__version__}"', ""]
+
+
+def _estimator_defines(est: WindowedEstimator, P: str) -> list[str]:
     lay = est.layout
-    f = formulas(rig)
-    chains, glob = lay.split(est.initial_state())
-    P = prefix.upper()
+    lines = ["/* estimator ([estimator]) */",
+             f"#define {P}EST_CHIRP {1 if lay.chirp else 0}",
+             f"#define {P}EST_CHAINS {est.cfg.chains}",
+             f"#define {P}EST_CHAIN_SIZE {len(lay.chain_fields)}",
+             f"#define {P}EST_GLOB_SIZE {len(lay.global_fields)}"]
+    lines += [f"#define {P}EST_{fld.upper()}_INDEX {lay.chain_fields.index(fld)}"
+              for fld in ("w", "wf", "wq")]
+    return lines + ["/* chain fields: " + ", ".join(lay.chain_fields) + " */",
+                    "/* global fields: " + ", ".join(lay.global_fields) + " */", ""]
+
+
+def _controller_defines(rig: Rig, P: str) -> list[str]:
+    ctl_init, ctl_valves, ctl_safe = controller_layout(rig)
+    safe_pipe = SwitchingController(rig, sample_rate=rig.estimator.sample_rate).safe
+    return ["/* controller ([controller]) and pipes; a configuration is a valve state: the",
+            "   paper law's are the pipes, the transient law's the pipes then all shut */",
+            f"#define {P}N_PIPES {len(rig.pipes)}",
+            f"#define {P}SAFE_PIPE {safe_pipe}",
+            f"#define {P}LAW_TRANSIENT {1 if rig.file.controller.law == 'transient' else 0}",
+            f"#define {P}N_CONFIGS {len(ctl_valves)}",
+            f"#define {P}SAFE_CONFIG {ctl_safe}",
+            f"#define {P}CTL_STATE_SIZE {len(ctl_init)}",
+            f"#define {P}MOD2_SIZE {len(mod2_layout(rig))}",
+            "/* mod2 layout: " + ", ".join(mod2_layout(rig)) + " */", ""]
+
+
+def _sensor_firmware_defines(rig: Rig, real: str, P: str) -> list[str]:
     sens, fw, fs = rig.file.sensors, rig.file.firmware, rig.estimator.sample_rate
-    lvdt_lsb = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
-    p_lsb = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
+    la, pa = lvdt_adc(sens), pressure_adc(sens)  # counts -> SI: (counts - zero) lsb
+    tm = Timing.of(rig)
+    return ["/* sensors ([sensors]): ADC counts -> SI; the LVDT reads the sprung mass's",
+            "   displacement, zero at the nominal height, height = HEIGHT_NOMINAL + x */",
+            f"#define {P}LVDT_BITS {sens.lvdt_bits}",
+            f"#define {P}LVDT_LSB {_literal(la.lsb, real)}",
+            f"#define {P}LVDT_ZERO_COUNTS {la.zero}",
+            f"#define {P}PRESSURE_BITS {sens.pressure_bits}",
+            f"#define {P}PRESSURE_LSB {_literal(pa.lsb, real)}", "",
+            "/* firmware ([firmware]) */",
+            f"#define {P}FW_STARTUP_SAMPLES {tm.startup}",
+            f"#define {P}FW_RECOVER_SAMPLES {tm.fw_recover}",
+            f"#define {P}FW_WATCHDOG_MS {max(1, int(round(fw.watchdog_timeout * 1e3)))}",
+            f"#define {P}FW_CPU_HZ {int(round(fw.cpu_clock))}u",
+            f"#define {P}FW_SAMPLE_PERIOD_CYCLES {int(round(fw.cpu_clock / fs))}u",
+            f"#define {P}FW_STUCK_FAULT_SAMPLES {fw.stuck_fault_samples}",
+            f"#define {P}SAMPLE_RATE_HZ {int(round(fs))}", "",
+            "/* the rig file's operating point (the nominal coefficients' start-up reading) */",
+            f"#define {P}HEIGHT_NOMINAL {_literal(rig.z0, real)}",
+            f"#define {P}P_GAUGE_NOMINAL {_literal(rig.static_gauge_pressure, real)}", ""]
 
-    def fw_n(seconds: float) -> int:
-        return max(1, int(round(seconds * fs)))
 
-    lines = [
-        f"#ifndef {P}MODEL_H", f"#define {P}MODEL_H", "",
-        "#ifndef casadi_real", f"#define casadi_real {real}", "#endif", "",
-        "/* what these sources were generated from */",
-        f'#define {P}MODEL_NAME "{rig.file.rig.name or Path(rig.source).stem}"',
-        f'#define {P}MODEL_SHA256 "{rig.sha256}"',
-        f'#define {P}GENERATOR_SHA256 "{gen_hash}"',
-        f'#define {P}CASADI_VERSION "{ca.__version__}"',
-        f'#define {P}PNEUGEN_VERSION "{__version__}"',
-        f"#define {P}REAL_IS_FLOAT {1 if real == 'float' else 0}", "",
-        "/* estimator ([estimator]) */",
-        f"#define {P}SAMPLE_RATE {_literal(rig.estimator.sample_rate, real)}",
-        f"#define {P}EST_CHIRP {1 if lay.chirp else 0}",
-        f"#define {P}EST_CHAINS {rig.estimator.chains}",
-        f"#define {P}EST_CHAIN_SIZE {len(lay.chain_fields)}",
-        f"#define {P}EST_GLOB_SIZE {len(lay.global_fields)}",
-        f"#define {P}EST_N_OUT {len(est.output_names)}",
-    ]
-    for fld in ("w", "wf", "wq"):
-        lines.append(f"#define {P}EST_{fld.upper()}_INDEX {lay.chain_fields.index(fld)}")
-    lines += ["/* chain fields: " + ", ".join(lay.chain_fields) + " */",
-              "/* global fields: " + ", ".join(lay.global_fields) + " */", "",
-              "/* controller ([controller]) and pipes; a configuration is a valve state: the",
-              "   paper law's are the pipes, the transient law's the pipes then all shut */",
-              f"#define {P}N_PIPES {len(rig.pipes)}",
-              f"#define {P}SAFE_PIPE {ctl.safe}",
-              f"#define {P}LAW_TRANSIENT {1 if cc.law == 'transient' else 0}",
-              f"#define {P}N_CONFIGS {len(ctl_valves)}",
-              f"#define {P}SAFE_CONFIG {ctl_safe}",
-              f"#define {P}VALVE_DELAY_SAMPLES {int(round(cc.valve_delay * fs))}",
-              f"#define {P}CTL_STATE_SIZE {len(ctl_init)}",
-              f"#define {P}MOD2_SIZE {len(mod2_layout(rig))}",
-              "/* mod2 layout: " + ", ".join(mod2_layout(rig)) + " */", "",
-              "/* sensors ([sensors]): ADC counts -> SI; the LVDT reads the sprung mass's",
-              "   displacement, zero at the nominal height, height = HEIGHT_NOMINAL + x */",
-              f"#define {P}LVDT_BITS {sens.lvdt_bits}",
-              f"#define {P}LVDT_RANGE {_literal(sens.lvdt_range, real)}",
-              f"#define {P}LVDT_LSB {_literal(lvdt_lsb, real)}",
-              f"#define {P}LVDT_ZERO_COUNTS {2 ** (sens.lvdt_bits - 1) if sens.lvdt_bits else 0}",
-              f"#define {P}PRESSURE_BITS {sens.pressure_bits}",
-              f"#define {P}PRESSURE_LSB {_literal(p_lsb, real)}", "",
-              "/* firmware ([firmware]) */",
-              f"#define {P}FW_STARTUP_SAMPLES {fw_n(fw.startup_time)}",
-              f"#define {P}FW_RECOVER_SAMPLES {fw_n(fw.recover_time)}",
-              f"#define {P}FW_WATCHDOG_MS {max(1, int(round(fw.watchdog_timeout * 1e3)))}",
-              f"#define {P}FW_CPU_HZ {int(round(fw.cpu_clock))}u",
-              f"#define {P}FW_SAMPLE_PERIOD_CYCLES {int(round(fw.cpu_clock / fs))}u",
-              f"#define {P}FW_STUCK_FAULT_SAMPLES {fw.stuck_fault_samples}",
-              f"#define {P}SAMPLE_RATE_HZ {int(round(fs))}", "",
-              "/* the rig file's operating point (for reference and the nominal coefficients) */",
-              f"#define {P}MASS_NOMINAL {_literal(rig.M, real)}",
-              f"#define {P}HEIGHT_NOMINAL {_literal(rig.z0, real)}",
-              f"#define {P}P_GAUGE_NOMINAL {_literal(rig.static_gauge_pressure, real)}",
-              f"#define {P}F_TR_NOMINAL {_literal(f.f_tr, real)}", "",
-              _array(f"{prefix}est_chain_init", [[c[k] for k in lay.chain_fields] for c in chains],
-                     real, f"[{P}EST_CHAINS][{P}EST_CHAIN_SIZE]"),
-              _array(f"{prefix}est_glob_init", [glob[k] for k in lay.global_fields], real,
-                     f"[{P}EST_GLOB_SIZE]"),
-              _array(f"{prefix}ctl_state_init", ctl_init, real, f"[{P}CTL_STATE_SIZE]"),
-              f"static const unsigned {prefix}config_valves[{P}N_CONFIGS] = {{"
-              + ", ".join(f"{v}u" for v in ctl_valves) + "};",
-              _array(f"{prefix}mod2_nominal", ctl.coefficient_vector(), real, f"[{P}MOD2_SIZE]"),
-              _array(f"{prefix}pipe_restriction", [p.restriction for p in rig.pipes], real,
-                     f"[{P}N_PIPES]"),
-              f"static const char *const {prefix}pipe_names[{P}N_PIPES] = {{"
-              + ", ".join(f'"{p.name}"' for p in rig.pipes) + "};", "",
-              f"#endif /* {P}MODEL_H */", ""]
+def _initial_arrays(rig: Rig, est: WindowedEstimator, real: str, prefix: str) -> list[str]:
+    P = prefix.upper()
+    lay = est.layout
+    chains, glob = lay.split(est.initial_state())
+    ctl_init, ctl_valves, _ = controller_layout(rig)
+    ctl = SwitchingController(rig, sample_rate=rig.estimator.sample_rate)
+    return [_array(f"{prefix}est_chain_init", [[c[k] for k in lay.chain_fields] for c in chains],
+                   real, f"[{P}EST_CHAINS][{P}EST_CHAIN_SIZE]"),
+            _array(f"{prefix}est_glob_init", [glob[k] for k in lay.global_fields], real,
+                   f"[{P}EST_GLOB_SIZE]"),
+            _array(f"{prefix}ctl_state_init", ctl_init, real, f"[{P}CTL_STATE_SIZE]"),
+            f"static const unsigned {prefix}config_valves[{P}N_CONFIGS] = {{"
+            + ", ".join(f"{v}u" for v in ctl_valves) + "};",
+            _array(f"{prefix}mod2_nominal", ctl.coefficient_vector(), real, f"[{P}MOD2_SIZE]"),
+            ""]
+
+
+def model_header(rig: Rig, real: str, gen_hash: str, prefix: str = "pneugen_") -> str:
+    """pneugen_model.h: provenance, then what the C API and the firmware read."""
+    est = WindowedEstimator(rig.estimator)
+    P = prefix.upper()
+    lines = (_provenance(rig, real, gen_hash, P) + _estimator_defines(est, P)
+             + _controller_defines(rig, P) + _sensor_firmware_defines(rig, real, P)
+             + _initial_arrays(rig, est, real, prefix) + [f"#endif /* {P}MODEL_H */", ""])
     return "\n".join(lines)
 
 

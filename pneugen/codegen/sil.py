@@ -1,20 +1,24 @@
 """The generated C, loaded through ctypes (casadi.external crashes on float builds).
 
 `CController(rig, real)` wraps a host SIL library: `init(p, z)`, `run(y)` (the estimator and
-controller over a signal), and `loop(...)` (the closed rig loop in C with the generated plant).
+controller over a signal), `step(counts)` (the controller interface of `sim.harness.run_loop`)
+and `loop(...)` (the closed rig loop: the thin C driver with the generated harness).
 """
 
 from __future__ import annotations
 
 import ctypes as C
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..identify.mass import startup_counts
 from ..model.rigfile import Rig
-from .build import sil_library
+from ..sim.harness import Harness, exogenous
+from ..sim.loop import loop_harness, loop_result
+from .build import harness_library, sil_library
+from .generate import controller_layout
 
 _D = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _I = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
@@ -27,6 +31,15 @@ class CRun:
     valid: np.ndarray
     pipe: np.ndarray
     seconds: float
+
+
+def _out_type(real: str) -> type:
+    """pneugen_out_t (firmware/api/pneugen.h) of a float or double build."""
+    r = C.c_float if real == "float" else C.c_double
+    return type(f"Out_{real}", (C.Structure,), {"_fields_": [
+        ("f_hat", r), ("quality", r), ("valid", C.c_int), ("pipe", C.c_int),
+        ("valves", C.c_uint), ("healthy", C.c_int), ("initialised", C.c_int),
+        ("sample_good", C.c_int)]})
 
 
 class CController:
@@ -42,9 +55,10 @@ class CController:
         L.pneugen_sil_run.argtypes = [C.c_int, _D, _D, _D, _I, _I]
         L.pneugen_sil_init.argtypes = [C.c_double, C.c_double, C.POINTER(C.c_double),
                                        C.POINTER(C.c_double)]
-        L.pneugen_sil_loop.argtypes = [C.c_int, _D, _D, _D, _D, C.c_int, C.c_double, C.c_int,
-                                       C.c_double, C.c_double, C.c_int, C.c_int, _D,
-                                       C.c_double, _D, C.c_int, _I, _D, _D, _I, _I, _D, _I]
+        L.pneugen_sil_loop.argtypes = [C.c_int, C.c_void_p, C.c_void_p, C.c_int, _D, _D, _D, _I,
+                                       _D, _D]
+        L.pneugen_step_counts.argtypes = [C.c_int32, C.c_int32, C.c_int32, C.c_void_p]
+        self._out = _out_type(real)()
         L.pneugen_sil_init_counts.argtypes = [C.c_int, C.c_int, C.c_int, C.POINTER(C.c_double),
                                               C.POINTER(C.c_double)]
         L.pneugen_model_sha256.restype = C.c_char_p
@@ -84,46 +98,36 @@ class CController:
         self.lib.pneugen_sil_run(n, y, f, q, v, p)
         return CRun(f, q, v.astype(bool), p, time.perf_counter() - t0)
 
-    def loop(self, ex, measured: str = "response"):
-        """The closed rig loop in C (estimator + controller in this library's precision, plant
-        in double) over an `ExcitationSeries`; returns a `sim.loop.LoopResult`."""
-        from ..codegen.generate import controller_layout
-        from ..identify.mass import startup_counts
-        from ..sim.loop import LoopResult, truncate_at_height_limit
-        from ..sim.plant import equilibrium
+    def step(self, counts) -> tuple[int, float, bool, bool]:
+        """The controller interface: one sample of ADC counts -> (valve mask, f_hat, valid,
+        healthy) through `pneugen_step_counts`."""
+        o = self._out
+        self.lib.pneugen_step_counts(int(counts[0]), int(counts[1]), int(counts[2]),
+                                     C.byref(o))
+        return o.valves, o.f_hat, bool(o.valid), bool(o.healthy)
 
-        rig = self.rig
+    def start(self) -> None:
+        """Power-on: reset, then the start-up reading of the rig at rest (as the firmware)."""
         self.reset()
-        self.init_counts(*startup_counts(rig))
+        self.init_counts(*startup_counts(self.rig))
+
+    def loop(self, ex, measured: str = "response", hs: Harness | None = None):
+        """The closed rig loop in C (the thin driver: generated harness + pneugen_step_counts)
+        over an `ExcitationSeries`; hs: the rig side (default: the model file's valves);
+        returns a `sim.loop.LoopResult`."""
+        rig = self.rig
+        hs = hs or loop_harness(rig, measured)
         _, valves, safe = controller_layout(rig)
-        cc = rig.file.controller
-        fs = rig.estimator.sample_rate
-        n = len(ex.t)
-        xi = equilibrium(rig).copy()
-        y = np.ascontiguousarray(np.append(ex.y, ex.y[-1]))
-        yd = np.ascontiguousarray(np.append(ex.yd, ex.yd[-1]))
-        noise = np.ascontiguousarray(ex.noise, float)
-        Cp = np.array([p.restriction for p in rig.pipes])
-        opening = np.array([1.0 if valves[safe] & (1 << j) else 0.0
-                            for j in range(len(rig.pipes))])
-        delay = int(round(cc.valve_delay * fs))
-        line = np.full(max(delay, 1), safe, np.int32)
-        vt = cc.valve_time
-        rate = 1.0 if vt <= 0 else min(1.0, 1.0 / (fs * vt))
-        x, f = np.empty(n), np.empty(n)
-        v, p = np.empty(n, np.int32), np.empty(n, np.int32)
-        Cr = np.empty(n)
-        healthy = np.empty(n, np.int32)
-        s = rig.file.sensors
+        hl = C.CDLL(str(harness_library(hs)))
+        fn = [C.cast(getattr(hl, f"pneugen_harness_{k}"), C.c_void_p) for k in ("sense", "advance")]
+        exo = np.ascontiguousarray(exogenous(ex).T)
+        n = exo.shape[0]
+        h = np.ascontiguousarray(hs.initial_state(valves[safe]))
+        w = np.zeros(max(hs.sense.sz_w(), hs.advance.sz_w()) + 1)
+        iw = np.zeros(max(hs.sense.sz_iw(), hs.advance.sz_iw()) + 1, np.int32)
+        rec = np.empty((n, 9))
+        self.start()
         t0 = time.perf_counter()
-        self.lib.pneugen_sil_loop(n, xi, y, yd, noise, int(measured == "response"),
-                                  float(s.lvdt_range), int(s.lvdt_bits),
-                                  float(rig.file.rig.atmospheric_pressure),
-                                  float(s.pressure_range), int(s.pressure_bits), len(rig.pipes),
-                                  Cp, float(rate), opening, delay, line, x, f, v, p, Cr, healthy)
-        secs = time.perf_counter() - t0
-        r = LoopResult(mode=f"adaptive (C, {self.real})", t=ex.t, y=ex.y, x=x,
-                       pressures=np.full((n, 2), math.nan), C_r=Cr, pipe=p.astype(int), f_hat=f,
-                       valid=v.astype(bool), f_true=ex.f_true, seconds=secs)
-        r.healthy = healthy.astype(bool)
-        return truncate_at_height_limit(rig, r)
+        self.lib.pneugen_sil_loop(n, fn[0], fn[1], hs.size, h, np.zeros(hs.size), exo, iw, w, rec)
+        return loop_result(rig, ex, rec, f"adaptive (C, {self.real})", valves, safe,
+                           time.perf_counter() - t0)

@@ -28,6 +28,7 @@ import numpy as np
 from ..estimators.kernels import NumpyOps
 from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
+from ..config.timing import Timing
 from ..model.rigfile import Rig
 from .config import ControllerConfig
 
@@ -51,7 +52,7 @@ class SwitchingController:
         self.coeffs = [N.mod2_coefficients(rig, p.restriction) for p in self.pipes]
         self.n_N, self.n_D = N.mod2_layout_sizes()
         self.safe = self._safe_index()
-        self.dwell = math.floor(self.cfg.min_dwell * self.fs + 0.5)
+        self.dwell = Timing.of(rig, self.fs, self.cfg).min_dwell
 
     def _safe_index(self) -> int:
         if self.cfg.safe_pipe:

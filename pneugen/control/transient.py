@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..config.timing import Timing
 from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
@@ -190,8 +191,8 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
     Ti = np.diag(1.0 / SCALE)
     omega_ref = math.sqrt(N.value(rig, "omega_tr_sq"))
     Ad, Ed, Eh, P, polys = [], [], [], [], []
-    delay = int(round(cfg.valve_delay * fs))
-    horizon = max(1, int(round(cfg.horizon * fs)))
+    tm = Timing.of(rig, fs, cfg)
+    delay, horizon = tm.valve_delay, tm.horizon
     Q = np.diag([1.0, 0.0, 0.0, 0.0])
     for k, c in enumerate(configs):
         A, B = N.linear_matrices(rig, c.C_r)
@@ -214,11 +215,11 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
     qx, qw = cfg.observer_model_noise, cfg.observer_excitation_noise
     return TransientDesign(
         configs=tuple(configs), n_pipes=len(rig.pipes), dt=dt, delay=delay, horizon=horizon,
-        gap=max(delay, int(round(cfg.min_gap * fs)), 1),
+        gap=tm.min_gap,
         Ad=tuple(Ad), Ed=tuple(Ed), Eh=tuple(Eh), P=tuple(P), polys=tuple(polys),
         row_scale=SCALE / W_SCALE, Qd=np.array([qx, qx, qx, qx, qw, qw]) * dt,
         Rm=np.array([var_x, var_p]), nis_alpha=min(1.0, dt / cfg.observer_nis_time),
-        recover=int(round(cfg.observer_recover_time * fs)),
+        recover=tm.observer_recover,
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
         x_limit=sens.lvdt_range, p_limit=sens.pressure_range)
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..codegen.build import M4_FLAGS, WARN, run, tool
+from ..config.timing import Timing
 from ..codegen.generate import API_DIR, DEFAULT_OUT, ROOT, check
 from ..errors import ModelFileError, PneugenError
 from ..model.rigfile import Rig
@@ -72,7 +73,7 @@ def validate(rig: Rig) -> None:
     if abs(fs - round(fs)) > 1e-9 or TIMER_HZ % round(fs):
         raise ModelFileError(f"{rig.source}: [estimator] sample_rate = {fs:g} Hz: the board's "
                              f"timer ({TIMER_HZ / 1e6:g} MHz) needs an integer divisor")
-    n = max(1, round(rig.file.firmware.startup_time * fs))
+    n = Timing.of(rig).startup
     if n * 2**s.lvdt_bits >= 2**24:
         raise ModelFileError(f"{rig.source}: [firmware] startup_time = "
                              f"{rig.file.firmware.startup_time:g} s: {n} readings of "

@@ -30,8 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.build import tool
+from ..codegen.generate import controller_layout
 from ..errors import PneugenError
+from ..identify.mass import startup_counts
 from ..model.rigfile import Rig
+from ..sim.harness import run_loop
+from ..sim.loop import loop_harness, loop_result
 
 PIL_HELLO, PIL_REPORT, PIL_WATCHDOG, PIL_FATAL = 0x4C454850, 0x50455250, 0x474457, 0x4C544146
 STOP, HANG, TIGHT_DEADLINE, CPU_FAULT = 1, 2, 4, 8
@@ -289,107 +293,56 @@ class PilRun:
     samples_per_second: float
 
 
-def run_pil(rig: Rig, ex, measured: str, elf: Path, static_reading=None,
-            flags_at: dict | None = None) -> PilRun:
-    """The closed rig loop with the firmware in QEMU, sample by sample as the SIL driver does
-    (`codegen/csrc/sil_driver.c`): measured channel -> ADC counts -> firmware -> valves ramping
-    toward the commanded pipe -> one step of the Python plant (`sim.plant`).
-    static_reading: (pressure counts, LVDT counts) of the start-up frames (default: the rig at
-    rest at its operating point). flags_at: {sample index: PIL flags} (tests)."""
-    from ..codegen.generate import controller_layout
-    from ..identify.mass import startup_counts
-    from ..sim.loop import LoopResult, truncate_at_height_limit
-    from ..sim.plant import equilibrium, plant
+@dataclass
+class PilController:
+    """The firmware in QEMU behind the controller interface of `sim.harness.run_loop`: counts
+    -> one PIL frame -> (valve mask the firmware drives, f_hat, valid, healthy: unknown)."""
 
-    s = rig.file.sensors
-    fs = rig.estimator.sample_rate
-    _, valves_of, safe = controller_layout(rig)
-    cc = rig.file.controller
-    n = len(ex.t)
-    y = np.append(ex.y, ex.y[-1]).tolist()
-    yd = np.append(ex.yd, ex.yd[-1]).tolist()
-    noise = np.asarray(ex.noise, float).tolist()
-    Cp = [p.restriction for p in rig.pipes]
-    npipe = len(Cp)
-    opening = [1.0 if valves_of[safe] & (1 << j) else 0.0 for j in range(npipe)]
-    # the valves act `valve_delay` after the firmware drives them (the SIL loop's delay line)
-    delay = int(round(cc.valve_delay * fs))
-    line = [(valves_of[safe], safe)] * delay
-    p_lsb = s.pressure_range / 2**s.pressure_bits
-    p_top = 2**s.pressure_bits - 1
-    p_atm = rig.file.rig.atmospheric_pressure
-    vt = cc.valve_time
-    rate = 1.0 if vt <= 0 else min(1.0, 1.0 / (fs * vt))
-    # the ADC as `sim.sensors.lvdt_counts`, in scalar arithmetic (the same double operations)
-    lsb = 2 * s.lvdt_range / 2**s.lvdt_bits
-    top = 2**s.lvdt_bits - 1
-    # the plant step (`sim.plant`, a CasADi Function) evaluated in place through its buffer
-    buf, evaluate = plant(rig, 1.0 / fs).step.buffer()
-    xi = np.array(equilibrium(rig), float)
-    xn = np.zeros(4)
-    ins = [np.zeros(1) for _ in range(6)]
-    buf.set_arg(0, memoryview(xi))
-    for i, a in enumerate(ins):
-        buf.set_arg(i + 1, memoryview(a))
-    buf.set_res(0, memoryview(xn))
-    x, f, v, pipe, Cr, instr = ([0.0] * n, [0.0] * n, [False] * n, [0] * n, [0.0] * n, [0] * n)
-    reports = []
-    flags_at = flags_at or {}
-    with PilSession(elf) as pil:
-        check_hello(rig, pil.hello, elf)
+    pil: PilSession
+    flags_at: dict = field(default_factory=dict)
+    reports: list = field(default_factory=list)
+
+    def start(self, rig: Rig, static_reading=None) -> None:
+        """The start-up frames of the rig at rest (default: at its operating point)."""
         ps, zs, ns = startup_counts(rig)
         p0, z0 = static_reading if static_reading is not None else (ps // ns, zs // ns)
-        for _ in range(pil.hello.startup_samples):
-            r = pil.step(z0, p0)
+        for _ in range(self.pil.hello.startup_samples):
+            r = self.pil.step(z0, p0)
         if r.state != 1:
             raise PilError(f"the firmware refused to start: state {STATES.get(r.state)}, "
                            f"faults {', '.join(r.fault_names()) or 'none'}")
+
+    def step(self, counts) -> tuple[int, float, bool, float]:
+        k = len(self.reports)
+        r = self.pil.step(int(counts[1]), int(counts[2]), self.flags_at.get(k, 0), int(counts[0]))
+        self.reports.append(r)
+        return r.valves, r.f_hat, r.valid, math.nan
+
+
+def run_pil(rig: Rig, ex, measured: str, elf: Path, static_reading=None,
+            flags_at: dict | None = None) -> PilRun:
+    """The closed rig loop with the firmware in QEMU: the generic driver `sim.harness.run_loop`
+    (harness sense -> ADC counts -> firmware -> valve mask -> harness advance, the same CasADi
+    Functions the Python loop inlines and the SIL build generates).
+    static_reading: (pressure counts, LVDT counts) of the start-up frames (default: the rig at
+    rest at its operating point). flags_at: {sample index: PIL flags} (tests)."""
+    _, valves, safe = controller_layout(rig)
+    hs = loop_harness(rig, measured)
+    ch = rig.characteristic
+
+    def left_range(k, h):  # the plant left its valid range: stop as the other loops do
+        return not ch.z_min <= rig.z0 + float(h[0]) - float(ex.y[k]) <= ch.z_max
+
+    with PilSession(elf) as pil:
+        check_hello(rig, pil.hello, elf)
+        ctl = PilController(pil, flags_at or {})
+        ctl.start(rig, static_reading)
         t0 = time.perf_counter()
-        z_lo, z_hi = rig.characteristic.z_min, rig.characteristic.z_max
-        m = n
-        for k in range(n):
-            zk = rig.z0 + float(xi[0]) - y[k]
-            if not z_lo <= zk <= z_hi:  # the plant left its valid range: stop as the SIL loop
-                x[k], m = float(xi[0]), k + 1
-                break
-            lv = float(xi[0]) + (noise[k] if measured == "response" else 0.0)
-            q = math.floor((lv + s.lvdt_range) / lsb + 0.5)
-            q = 0 if q < 0 else (top if q > top else q)
-            qm = q
-            if measured != "response":
-                qm = math.floor((y[k] + noise[k] + s.lvdt_range) / lsb + 0.5)
-                qm = 0 if qm < 0 else (top if qm > top else qm)
-            qp = math.floor((float(xi[2]) - p_atm) / p_lsb + 0.5)
-            qp = 0 if qp < 0 else (p_top if qp > p_top else qp)
-            r = pil.step(q, qp, flags_at.get(k, 0), qm)
-            reports.append(r)
-            # the plant follows the valves the firmware drives (safe ones during a fault),
-            # `delay` samples later
-            if delay:
-                acting_valves, acting = line[0]
-                line = line[1:] + [(r.valves, r.pipe)]
-            else:
-                acting_valves, acting = r.valves, r.pipe
-            Cs = Ce = 0.0
-            for j in range(npipe):
-                d = ((acting_valves >> j) & 1) - opening[j]
-                d = -rate if d < -rate else (rate if d > rate else d)
-                Cs += opening[j] * Cp[j]
-                opening[j] += d
-                Ce += opening[j] * Cp[j]
-            x[k], f[k], v[k], pipe[k], Cr[k], instr[k] = (float(xi[0]), r.f_hat, r.valid, acting,
-                                                          Cs, r.instructions)
-            for a, val in zip(ins, (y[k], yd[k], y[k + 1], yd[k + 1], Cs, Ce)):
-                a[0] = val
-            evaluate()
-            xi[:] = xn
+        rec = run_loop(hs, ctl, ex, valves[safe], left_range)
         secs = time.perf_counter() - t0
         hello = pil.hello
-    x, f, Cr = np.array(x), np.array(f), np.array(Cr)
-    v, pipe, instr = np.array(v, bool), np.array(pipe, int), np.array(instr, np.int64)
-    res = LoopResult(mode="adaptive (PIL, QEMU netduinoplus2)", t=ex.t[:m], y=ex.y[:m], x=x[:m],
-                     pressures=np.full((m, 2), math.nan), C_r=Cr[:m], pipe=pipe[:m], f_hat=f[:m],
-                     valid=v[:m], f_true=ex.f_true[:m], seconds=secs)
-    res = truncate_at_height_limit(rig, res)
-    instr = instr[:len(res.t)]
-    return PilRun(res, instr, reports, hello, secs, m / secs if secs > 0 else math.inf)
+    res = loop_result(rig, ex, rec, "adaptive (PIL, QEMU netduinoplus2)", valves, safe, secs)
+    res.healthy = None
+    instr = np.array([r.instructions for r in ctl.reports[:len(res.t)]], np.int64)
+    m = len(rec)
+    return PilRun(res, instr, ctl.reports, hello, secs, m / secs if secs > 0 else math.inf)

@@ -15,21 +15,21 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.sil import CController
+from ..config.timing import samples
+from ..identify.mass import startup_rig
 from ..model.rigfile import Rig
+from ..sim.excitation import build_excitation
+from ..sim.loop import run_closed
+from ..sim.scenario import load_scenario
+from .pil import run_pil
 
 
 def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = None) -> dict:
-    from ..codegen.sil import CController
-    from ..identify.mass import startup_rig
-    from ..sim.excitation import build_excitation
-    from ..sim.loop import run_closed
-    from ..sim.scenario import load_scenario
-    from .pil import run_pil
-
     sc = load_scenario(scenario)
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     if seconds is not None:
-        n = min(len(ex.t), int(round(seconds * rig.estimator.sample_rate)))
+        n = min(len(ex.t), samples(seconds, rig.estimator.sample_rate))
         ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
                                  f_true=ex.f_true[:n])
     meas = sc.file.loop.measured

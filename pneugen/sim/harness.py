@@ -108,3 +108,37 @@ def exogenous(ex) -> np.ndarray:
     y_next = np.append(ex.y[1:], ex.y[-1])
     yd_next = np.append(ex.yd[1:], ex.yd[-1])
     return np.vstack([ex.y, ex.yd, y_next, yd_next, np.asarray(ex.noise, float)])
+
+
+REC = ("x", "v", "p_s", "p_r", "C_r", "mask", "f_hat", "valid", "healthy")
+
+
+def run_loop(hs: Harness, controller, ex, safe_mask: int, stop=None) -> np.ndarray:
+    """The generic closed loop, one sample at a time: h -> sense -> counts -> controller.step
+    -> valve mask -> advance -> h_next, for any controller with `step(counts) -> (mask, f_hat,
+    valid, healthy)` (Python, the C library, the firmware in QEMU). stop(k, h): True ends the
+    run before sample k. Returns (m, 9) records (`REC`), the layout of the C driver's."""
+    exo = exogenous(ex)
+    n = exo.shape[1]
+    h = hs.initial_state(safe_mask)
+    q, hn, diag, e, mask = np.zeros(N_COUNTS), np.zeros(hs.size), np.zeros(2), np.zeros(N_EXO), \
+        np.zeros(1)
+    sb, sense = hs.sense.buffer()
+    ab, advance = hs.advance.buffer()
+    for buf, args in ((sb, (h, e)), (ab, (h, e, mask))):
+        for i, a in enumerate(args):
+            buf.set_arg(i, memoryview(a))
+    sb.set_res(0, memoryview(q))
+    ab.set_res(0, memoryview(hn))
+    ab.set_res(1, memoryview(diag))
+    rec = np.empty((n, len(REC)))
+    for k in range(n):
+        if stop is not None and stop(k, h):
+            return rec[:k]
+        e[:] = exo[:, k]
+        sense()
+        mask[0], f_hat, valid, healthy = controller.step(q)
+        advance()
+        rec[k] = (*h[:4], diag[0], diag[1], f_hat, valid, healthy)
+        h[:] = hn
+    return rec

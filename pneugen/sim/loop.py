@@ -15,12 +15,14 @@ range stops at the end of that block with a message and keeps what it computed.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from ..config.timing import Timing, samples
 from ..control.laws import LoopLaw, loop_law
 from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..model import numeric as N
@@ -99,7 +101,7 @@ def truncate_at_height_limit(rig: Rig, r: "LoopResult") -> "LoopResult":
     k, msg = height_violation(rig, r.t, r.x, r.y)
     if k is not None:
         r.stopped = msg
-        for name in ("t", "y", "x", "C_r", "pipe", "f_hat", "valid", "f_true", "healthy"):
+        for name in ("t", "y", "x", "C_r", "pipe", "f_hat", "valid", "f_true", "healthy", "v"):
             v = getattr(r, name)
             if v is not None:
                 setattr(r, name, v[:k])
@@ -147,6 +149,30 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
     return f, ne + nc
 
 
+class PythonCounts:
+    """The Python controller (`python_controller`) one sample at a time: the controller
+    interface of `sim.harness.run_loop`, step(counts) -> (mask, f_hat, valid, healthy)."""
+
+    def __init__(self, rig: Rig, oracle: bool = False, controller_rig: Rig | None = None,
+                 law: str | None = None, design_rig: Rig | None = None):
+        self.est = WindowedEstimator(rig.estimator)
+        crig = controller_rig or rig
+        self.law = loop_law(crig, self.est.cfg.sample_rate, law,
+                            reference=controller_reference(rig), design_rig=design_rig)
+        self.f, self.size = python_controller(rig, self.est, self.law, oracle)
+        self.state = self.initial_state()
+        self.f_true = math.nan
+
+    def initial_state(self) -> np.ndarray:
+        return np.concatenate([self.est.initial_state(), self.law.state0])
+
+    def step(self, counts) -> tuple[int, float, bool, float]:
+        st, out = self.f(self.state, counts, self.f_true)
+        self.state = np.array(st).ravel()
+        o = np.array(out).ravel()
+        return int(o[0]), float(o[1]), bool(o[2] > 0.5), float(o[4])
+
+
 def closed_loop_step(hs: Harness, ctl: ca.Function, nctl: int, law: LoopLaw
                      ) -> tuple[ca.Function, int]:
     """One sample of the closed loop as a CasADi Function: harness.sense -> counts ->
@@ -181,6 +207,27 @@ def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
     return ca.Function(f"loop_block_{m}", ins, [states[:, -1], outs])
 
 
+def loop_harness(rig: Rig, measured: str, plant_delay: float | None = None) -> Harness:
+    """The rig side of the loop: the rig file's valves (travel; delay, unless the plant's own
+    `plant_delay`, s, is given) at the estimator's rate."""
+    fs = rig.estimator.sample_rate
+    delay = Timing.of(rig).valve_delay if plant_delay is None else samples(plant_delay, fs)
+    return harness(rig, 1.0 / fs, delay, rig.file.controller.valve_time, measured)
+
+
+def loop_result(rig: Rig, ex: ExcitationSeries, rec: np.ndarray, mode: str, valves: list,
+                safe: int, seconds: float) -> LoopResult:
+    """A `LoopResult` from the records of `sim.harness.run_loop` or the C driver (cut where
+    the height left its valid range); the acting mask read back as its configuration."""
+    m = len(rec)
+    cfg = {v: k for k, v in reversed(list(enumerate(valves)))}
+    pipe = np.array([cfg.get(int(v), safe) for v in rec[:, 5]], int)
+    r = LoopResult(mode=mode, t=ex.t[:m], y=ex.y[:m], x=rec[:, 0], pressures=rec[:, 2:4],
+                   C_r=rec[:, 4], pipe=pipe, f_hat=rec[:, 6], valid=rec[:, 7] > 0.5,
+                   f_true=ex.f_true[:m], seconds=seconds, v=rec[:, 1], healthy=rec[:, 8] > 0.5)
+    return truncate_at_height_limit(rig, r)
+
+
 def controller_reference(rig: Rig) -> tuple[float, float]:
     """(x, p_gauge) of the quantised start-up reading (what the firmware's observer references)."""
     from ..identify.mass import reading_from_counts, startup_counts
@@ -196,19 +243,13 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     "transient" (default: the controller rig's [controller] law); design_rig: the model file the
     transient law was generated from (default the controller's rig)."""
     t0 = time.perf_counter()
-    est = WindowedEstimator(rig.estimator)
-    crig = controller_rig or rig
-    cfg = crig.file.controller
-    lw = loop_law(crig, est.cfg.sample_rate, law, reference=controller_reference(rig),
-                  design_rig=design_rig)
-    delay = int(round(cfg.valve_delay * est.cfg.sample_rate))
-    hs = harness(rig, 1.0 / est.cfg.sample_rate, delay, cfg.valve_time, measured)
-    ctl, nctl = python_controller(rig, est, lw, oracle)
-    f, nx = closed_loop_step(hs, ctl, nctl, lw)
+    pc = PythonCounts(rig, oracle, controller_rig, law, design_rig)
+    lw = pc.law
+    hs = loop_harness(rig, measured)
+    f, nx = closed_loop_step(hs, pc.f, pc.size, lw)
     n = len(ex.t)
     out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy
-    state = np.concatenate([hs.initial_state(lw.valves[lw.safe]), est.initial_state(),
-                            lw.state0])
+    state = np.concatenate([hs.initial_state(lw.valves[lw.safe]), pc.initial_state()])
     stopped = None
     blk = _block_function(f, nx, BLOCK)
     y_next = np.append(ex.y[1:], ex.y[-1])

@@ -1,12 +1,13 @@
 /* Host-only software-in-the-loop driver (not firmware): runs the pneugen C API over a recorded
- * signal, or closes the rig loop with the plant generated from the same CasADi model.
+ * signal, or closes the rig loop with the harness generated from the same CasADi model.
  *
- * The loop mirrors pneugen.sim.loop.closed_loop_step sample by sample: measured channel (ADC),
- * pneugen_step, valves ramping toward the commanded pipe, one plant step. */
+ * The loop only calls generated functions and the C API: per sample the harness's sense (the
+ * ADC counts, `pneugen.sim.harness`), pneugen_step_counts, the harness's advance (valves and one
+ * plant step, double). */
 #include "pneugen.h"
 
-/* the plant step generated in double precision (pneugen.codegen.build, host only) */
-int pneugen_plant_step(const double **arg, double **res, int *iw, double *w, int mem);
+/* a generated CasADi function (the harness: pneugen.codegen.build.harness_library) */
+typedef int (*pneugen_fn_t)(const double **arg, double **res, int *iw, double *w, int mem);
 
 int pneugen_sil_run(int n, const double *y, double *f_hat, double *quality, int *valid,
                     int *pipe) {
@@ -39,84 +40,34 @@ int pneugen_sil_init_counts(int p_sum, int lvdt_sum, int n, double *mass, double
   return rc;
 }
 
-/* the LVDT's ADC as the firmware sees it: counts (the same formula as
- * pneugen.sim.sensors.lvdt_counts), then the firmware's conversion to metres */
-static casadi_real adc(double v, double range, int bits) {
-  double lsb, q, top;
-  if (bits <= 0) return (casadi_real)v;
-  lsb = 2.0 * range / (double)(1L << bits);
-  q = __builtin_floor((v + range) / lsb + 0.5);
-  top = (double)((1L << bits) - 1);
-  q = q < 0.0 ? 0.0 : (q > top ? top : q);
-  return pneugen_lvdt_from_counts((int32_t)q);
-}
-
-static casadi_real pressure_adc(double p, double range, int bits) {
-  double lsb, q, top;
-  if (bits <= 0) return (casadi_real)p;
-  lsb = range / (double)(1L << bits);
-  q = __builtin_floor(p / lsb + 0.5);
-  top = (double)((1L << bits) - 1);
-  q = q < 0.0 ? 0.0 : (q > top ? top : q);
-  return pneugen_pressure_from_counts((int32_t)q);
-}
-
-/* closed loop: xi (4, in/out), excitation y, yd (n+1 samples: the last step needs y[n]),
- * measurement noise (n), per pipe C_r, the valve delay (samples; the delay line `line` holds
- * the commands in flight, in/out), per configuration the valve mask; outputs per sample x,
- * f_hat, valid, the configuration acting, C_r, the observer's health (transient law). */
-int pneugen_sil_loop(int n, double *xi, const double *y, const double *yd, const double *noise,
-                     int measure_response, double lvdt_range, int lvdt_bits, double p_atm,
-                     double p_range, int p_bits, int n_pipes, const double *C, double valve_rate,
-                     double *opening, int delay, int *line, double *x_out, double *f_out,
-                     int *valid_out, int *pipe_out, double *C_out, int *healthy_out) {
-  int k, j, acting;
-  double xn[4], Cs, Ce, op_next[32];
-  const double *arg[7];
-  double *res[1];
-  int iw[1];
-  double w[1];
+/* closed loop over n samples: harness state h (nh, in/out; h_next: nh of scratch), exo (5 per
+ * sample: y_k, yd_k, y_k+1, yd_k+1, noise_k), the generated functions' work (iw, w); per sample
+ * rec gets x, v, p_s, p_r, C_r at the step start, the acting mask, f_hat, valid, healthy. */
+int pneugen_sil_loop(int n, pneugen_fn_t sense, pneugen_fn_t advance, int nh, double *h,
+                     double *h_next, const double *exo, int *iw, double *w, double *rec) {
+  int k, j;
+  double q[3], mask, diag[2];
+  const double *arg[3];
+  double *res[2];
   pneugen_out_t o;
-  if (n_pipes > 32) return -1;
-  for (k = 0; k < n; ++k) {
-    casadi_real lv = adc(xi[0] + (measure_response ? noise[k] : 0.0), lvdt_range, lvdt_bits);
-    casadi_real m = measure_response ? lv : adc(y[k] + noise[k], lvdt_range, lvdt_bits);
-    casadi_real pg = pressure_adc(xi[2] - p_atm, p_range, p_bits);
-    pneugen_step(m, lv, pg, &o);
-    if (delay > 0) {
-      acting = line[0];
-      for (j = 0; j + 1 < delay; ++j) line[j] = line[j + 1];
-      line[delay - 1] = o.pipe;
-    } else {
-      acting = o.pipe;
-    }
-    Cs = 0.0;
-    for (j = 0; j < n_pipes; ++j) Cs += opening[j] * C[j];
-    Ce = 0.0;
-    for (j = 0; j < n_pipes; ++j) {
-      double target = (pneugen_config_valves[acting] >> j) & 1u ? 1.0 : 0.0;
-      double d = target - opening[j];
-      d = d < -valve_rate ? -valve_rate : (d > valve_rate ? valve_rate : d);
-      op_next[j] = opening[j] + d;
-      Ce += op_next[j] * C[j];
-    }
-    x_out[k] = xi[0];
-    f_out[k] = (double)o.f_hat;
-    valid_out[k] = o.valid;
-    pipe_out[k] = acting;
-    healthy_out[k] = o.healthy;
-    C_out[k] = Cs;
-    arg[0] = xi;
-    arg[1] = &y[k];
-    arg[2] = &yd[k];
-    arg[3] = &y[k + 1];
-    arg[4] = &yd[k + 1];
-    arg[5] = &Cs;
-    arg[6] = &Ce;
-    res[0] = xn;
-    pneugen_plant_step(arg, res, iw, w, 0);
-    for (j = 0; j < 4; ++j) xi[j] = xn[j];
-    for (j = 0; j < n_pipes; ++j) opening[j] = op_next[j];
+  for (k = 0; k < n; ++k, exo += 5, rec += 9) {
+    arg[0] = h;
+    arg[1] = exo;
+    res[0] = q;
+    sense(arg, res, iw, w, 0);
+    pneugen_step_counts((int32_t)q[0], (int32_t)q[1], (int32_t)q[2], &o);
+    mask = (double)o.valves;
+    arg[2] = &mask;
+    res[0] = h_next;
+    res[1] = diag;
+    advance(arg, res, iw, w, 0);
+    for (j = 0; j < 4; ++j) rec[j] = h[j];
+    rec[4] = diag[0];
+    rec[5] = diag[1];
+    rec[6] = (double)o.f_hat;
+    rec[7] = (double)o.valid;
+    rec[8] = (double)o.healthy;
+    for (j = 0; j < nh; ++j) h[j] = h_next[j];
   }
   return 0;
 }

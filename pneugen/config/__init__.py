@@ -1,0 +1,1 @@
+"""Model-file tables and what is derived from them alone (no other pneugen imports)."""
