@@ -187,7 +187,8 @@ def cmd_simulate(args) -> int:
         from .codegen.sil import CController
 
         ctl = CController(rig if damping is None else _with_damping(rig, damping), "float")
-    run = run_scenario(rig, sc, modes, damping, progress=not args.json, c_controller=ctl)
+    run = run_scenario(rig, sc, modes, damping, progress=not args.json, c_controller=ctl,
+                       plant_valve_delay=args.plant_valve_delay)
     paths = write_outputs(run, Path(args.out)) if args.out else {}
     if args.json:
         from .sim.run import summary_json
@@ -423,6 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--controller", choices=["python", "c"], default="python",
                    help="run the adaptive mode on the generated float C (SIL) or in Python")
+    p.add_argument("--plant-valve-delay", type=float, default=None, metavar="S", help="the plant's valve delay (default: the scenario's, else the model file's)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--damping", type=float, default=None, metavar="N_S_PER_M",
                    help="structural damping of the air spring (overrides the model file)")

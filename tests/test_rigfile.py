@@ -177,3 +177,23 @@ def test_statically_unstable_rig_is_refused(write_model, model_text):
 
 def test_default_model_path_is_the_paper_rig():
     assert load_rig().source == str(MODEL)
+
+
+@pytest.mark.parametrize("old, new", [("valve_delay = 0.01", "[valves] delay"),
+                                      ("valve_time = 0.0", "[valves] travel"),
+                                      ("allow_closed = true", "[valves] allow_closed")])
+def test_moved_valve_keys_name_their_new_place(tmp_path, model_text, old, new):
+    key = old.split()[0]
+    p = tmp_path / "old.toml"
+    p.write_text(model_text.replace("[controller]\n", f"[controller]\n{old}\n", 1))
+    cp = run_cli("formulas", "--model", p)
+    assert_one_line_error(cp, f"[controller] {key}: moved to {new}", code=2)
+
+
+def test_valves_table_defaults_and_range(model_text):
+    i = model_text.index("[valves]")
+    rig = parse_rig(model_text[:i], "no_valves.toml")
+    assert (rig.file.valves.delay, rig.file.valves.travel, rig.file.valves.allow_closed) == \
+        (0.010, 0.0, True)
+    with pytest.raises(ModelFileError, match=r"\[valves\] delay"):
+        parse_rig(model_text.replace("delay = 0.010", "delay = 0.2"), "slow.toml")

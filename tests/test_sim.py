@@ -191,7 +191,7 @@ def test_adaptive_loop_follows_the_oracle_on_a_step(tmp_path, rig):
     run = run_scenario(rig, sc, ["adaptive:paper", "oracle:paper", "adaptive:transient"],
                        progress=False)
     a, o = run.results["adaptive:paper"], run.results["oracle:paper"]
-    delay = rig.file.controller.valve_delay  # the valves act this much after the command
+    delay = rig.file.valves.delay  # the valves act this much after the command
     assert o.switch_times() == [pytest.approx(4.0 + delay, abs=1e-9)]
     assert len(a.switch_times()) == 1 and abs(a.switch_times()[0] - 4.0 - delay) < 0.3
     ra, ro, rt = (run.summary()["modes"][m]["rms_x"]

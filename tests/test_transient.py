@@ -171,7 +171,7 @@ def test_no_fallback_move_while_the_estimate_is_invalid(rig, law, step):
 
 
 def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
-    rig = rig.with_controller(allow_closed=True)  # the third configuration, all valves shut
+    rig = rig.with_valves(allow_closed=True)  # the third configuration, all valves shut
     sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     cc = rig.file.controller
@@ -186,7 +186,7 @@ def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
     assert np.any(t.pipe == len(rig.pipes))
     seg = (t.t >= 11) & (t.t < 20)
     assert np.sqrt(np.mean(t.x[seg] ** 2)) < 0.5 * np.sqrt(np.mean(p.x[seg] ** 2))
-    # the valve delay: the acting configuration lags the command by valve_delay
+    # the valve delay: the acting configuration lags the command by [valves] delay
     assert set(np.unique(p.pipe)) <= {0, 1}
 
 

@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ("fig8", "fig9", "fig10a", "fig10b", "iso8608_c")
 MODES = ("passive:*", "passive:optimal", "adaptive:paper", "adaptive:transient")
 DELAYS_MS = (1, 2, 5, 10, 20, 30)
+PLANT_DELAYS_MS = (0, 5, 10, 15, 20, 30)  # the plant's, the controller built for the file's
 
 
 def _row(run, mode: str, r) -> dict:
@@ -71,7 +72,7 @@ def valve_sweep(rig: Rig, delays_ms=DELAYS_MS, scenarios=("fig9", "fig8")) -> li
     for name in scenarios:
         sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
         for dm in delays_ms:
-            r2 = rig.with_controller(valve_delay=dm * 1e-3)
+            r2 = rig.with_valves(delay=dm * 1e-3)
             run = run_scenario(r2, sc, ("adaptive:paper", "adaptive:transient"),
                                controller_rig=startup_rig(r2), progress=False, design_rig=r2)
             for m, r in run.results.items():
@@ -79,6 +80,35 @@ def valve_sweep(rig: Rig, delays_ms=DELAYS_MS, scenarios=("fig9", "fig8")) -> li
                 row["valve_delay_ms"] = dm
                 rows.append(row)
     return rows
+
+
+def mismatch_sweep(rig: Rig, plant_ms=PLANT_DELAYS_MS, scenarios=("fig9", "fig8")) -> list:
+    """The transient law built for the model file's valve delay (the firmware's belief) on
+    plants whose valves are slower or faster (`[loop] plant_valve_delay`)."""
+    rows = []
+    crig = startup_rig(rig)
+    for name in scenarios:
+        sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
+        for pm in plant_ms:
+            run = run_scenario(rig, sc, ("adaptive:transient",), controller_rig=crig,
+                               progress=False, design_rig=rig, plant_valve_delay=pm * 1e-3)
+            for m, r in run.results.items():
+                row = _row(run, m, r)
+                row["valve_delay_ms"] = rig.file.valves.delay * 1e3
+                row["plant_delay_ms"] = pm
+                rows.append(row)
+    return rows
+
+
+def mismatch_table(rows: list) -> list[str]:
+    out = ["| scenario | controller delay ms | plant delay ms | rms mm | peak mm | rms/A | "
+           "moves/s | wrong side s |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['scenario']} | {r['valve_delay_ms']:g} | {r['plant_delay_ms']:g} | "
+                   f"{_fmt(r['rms_mm'], '{:.3f}')} | {_fmt(r['peak_mm'], '{:.3f}')} | "
+                   f"{_fmt(r['rms_over_A'])} | {_fmt(r['switches_per_s'])} | "
+                   f"{_fmt(r['wrong_side_s'], '{:.1f}')} |")
+    return out
 
 
 def _fmt(v, f="{:.2f}"):
@@ -177,9 +207,10 @@ def run(rig: Rig, out_dir: Path, sweep: bool = True) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = compare(rig)
     sw = valve_sweep(rig) if sweep else []
+    mm = mismatch_sweep(rig) if sweep else []
     text = ["# Valve laws against the passive pipes and C_r,opt", "",
-            f"Model {Path(rig.source).name}: valve delay {rig.file.controller.valve_delay * 1e3:g} ms, "
-            f"travel {rig.file.controller.valve_time * 1e3:g} ms; estimator-driven; x after each "
+            f"Model {Path(rig.source).name}: valve delay {rig.file.valves.delay * 1e3:g} ms, "
+            f"travel {rig.file.valves.travel * 1e3:g} ms; estimator-driven; x after each "
             "scenario's settle time. Damped rows: zeta of the soft configuration, stated in the "
             "controller's model.", "", table(rows), "", "## Targets", "",
             *[f"- {c}" for c in checks(rows)], ""]
@@ -193,9 +224,14 @@ def run(rig: Rig, out_dir: Path, sweep: bool = True) -> dict:
         png = plot_sweep(sw, out_dir / "valve_sweep.png")
         if png:
             text += ["", f"![valve delay sweep]({png.name})"]
+    if mm:
+        text += ["", "## Valve delay mismatch (the transient law built for "
+                 f"{rig.file.valves.delay * 1e3:g} ms, the plant's valves differ)", "",
+                 *mismatch_table(mm)]
     text += ["", "## Phase-locked patterns", "", PHASE_LOCKED, "",
              f"({time.perf_counter() - t0:.0f} s)"]
     md = "\n".join(text) + "\n"
     atomic_write(out_dir / "laws.md", lambda fh: fh.write(md), text=True)
-    write_json(out_dir / "laws.json", {"rows": rows, "sweep": sw, "checks": checks(rows)})
-    return {"rows": rows, "sweep": sw, "checks": checks(rows), "text": md}
+    write_json(out_dir / "laws.json", {"rows": rows, "sweep": sw, "mismatch": mm,
+                                       "checks": checks(rows)})
+    return {"rows": rows, "sweep": sw, "mismatch": mm, "checks": checks(rows), "text": md}

@@ -44,4 +44,4 @@ class Timing:
 
 def valve_delay_of(f) -> float:
     """The model file's valve delay (s)."""
-    return f.controller.valve_delay
+    return f.valves.delay

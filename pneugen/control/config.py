@@ -3,7 +3,7 @@
 Two laws (`law`): "paper" (Sec. 2.2: the pipe with the lowest |X/Y| at the estimated frequency,
 `control.switching`) and "transient" (`control.transient`: the same steady-state choice, plus
 valve moves that damp the free oscillation a switch leaves behind). The valve model (delay,
-travel) belongs to the hardware and is used by both the simulation and the transient law.
+travel, all shut allowed) is hardware: the `[valves]` table, `pneugen.config.valves`.
 """
 
 from __future__ import annotations
@@ -24,12 +24,6 @@ class ControllerConfig:
     min_dwell: float = param("s", nonnegative, default=0.5,
                              doc="paper law: shortest time between switches")
     safe_pipe: str = param("", default="", doc="pipe at start-up ('' = lowest resonance peak)")
-    valve_time: float = param("s", nonnegative, default=0.0,
-                              doc="valve travel: C_r ramps linearly over this time (0 = instant)")
-    valve_delay: float = param("s", in_range(0.0, 0.1), default=0.010,
-                               doc="valve response delay: a command acts this much later")
-    allow_closed: bool = param("", default=True,
-                               doc="the valves can all be shut (C_r = 0), a third configuration")
     # the transient law
     target_hysteresis: float = param("", in_range(0.0, 0.5), default=0.01,
                                      doc="transient law: hysteresis of its target (the paper's "

@@ -8,7 +8,7 @@ oscillation faster than staying put.
 
 Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_matrices`):
 
-- configurations c: each pipe alone (C_r of the pipe) and, with `allow_closed`, all valves shut
+- configurations c: each pipe alone (C_r of the pipe) and, with `[valves] allow_closed`, all valves shut
   (C_r = 0); per c the scaled state matrix A_c and its exact discretisation Ad_c = exp(A_c dt);
 - the steady forced response to a harmonic excitation w = (y, ydot/omega): xi_ss = Pi_c(omega) w
   with Pi_c = [Re X_c, Im X_c], X_c(i omega) = (i omega I - A_c)^-1 (b_y + i omega b_ydot) (the
@@ -185,7 +185,7 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
     fs = float(sample_rate)
     dt = 1.0 / fs
     configs = [Configuration(p.name, p.restriction, 1 << k) for k, p in enumerate(rig.pipes)]
-    if cfg.allow_closed:
+    if rig.file.valves.allow_closed:
         configs.append(Configuration("closed", 0.0, 0))
     T = np.diag(SCALE)
     Ti = np.diag(1.0 / SCALE)

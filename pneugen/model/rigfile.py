@@ -25,6 +25,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelFileError
+from ..config.valves import ValvesConfig, moved_key_problem
 from ..control.config import ControllerConfig
 from ..estimators.config import EstimatorConfig
 from ..firmware.config import FirmwareConfig
@@ -141,6 +142,8 @@ class RigFile:
                                      doc="the rig firmware (defaults if absent)")
     sensors: SensorsConfig = param("", default=SensorsConfig(),
                                    doc="LVDT and pressure sensor (defaults if absent)")
+    valves: ValvesConfig = param("", default=ValvesConfig(),
+                                 doc="the valves: delay, travel, all shut allowed (defaults)")
 
     def check(self) -> str | None:
         names = [p.name for p in self.pipe]
@@ -236,6 +239,18 @@ class Rig:
             raise ModelFileError(f"{self.source}: [controller] {problem}")
         return dataclasses.replace(self, file=dataclasses.replace(self.file, controller=ctl))
 
+    def with_valves(self, **changes) -> "Rig":
+        """The same rig with other [valves] settings (e.g. delay=0.02), checked."""
+        import dataclasses
+
+        from ..schema import check_fields
+
+        v = dataclasses.replace(self.file.valves, **changes)
+        problem = check_fields(v)
+        if problem:
+            raise ModelFileError(f"{self.source}: [valves] {problem}")
+        return dataclasses.replace(self, file=dataclasses.replace(self.file, valves=v))
+
     def with_estimator(self, **changes) -> "Rig":
         """The same rig with other [estimator] settings (e.g. kind="chirp"), checked."""
         import dataclasses
@@ -280,6 +295,9 @@ def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> 
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ModelFileError(f"{source}: not valid TOML: {e}") from None
+    moved = moved_key_problem(table.get("controller", {}) if isinstance(table, dict) else {})
+    if moved:
+        raise ModelFileError(f"{source}: {moved}")
     f: RigFile = build(RigFile, table, source)
     ch = _characteristic(f, source)
     pipes = []

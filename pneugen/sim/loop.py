@@ -4,7 +4,7 @@ Every sample k (period dt = 1 / estimator sample rate):
   1. the measured channel m_k = ADC(x_k + n_k) (LVDT on the sprung mass) or ADC(y_k + n_k);
   2. the estimator step on m_k -> f_hat_k, valid_k;
   3. the controller step -> the pipe to open (oracle: on the true excitation frequency);
-  4. the valves move toward it (linearly over valve_time, or at once), C_r = sum open C_j;
+  4. the valves move toward it (linearly over [valves] travel, or at once), C_r = sum open C_j;
   5. the plant advances from t_k to t_k+1 (SDIRK3, `sim.plant`), C_r ramping within the step.
 
 Modes: `adaptive`, `oracle`, `passive:<pipe>`, `passive:optimal` (C_r,opt), `scheduled` (the
@@ -212,7 +212,7 @@ def loop_harness(rig: Rig, measured: str, plant_delay: float | None = None) -> H
     `plant_delay`, s, is given) at the estimator's rate."""
     fs = rig.estimator.sample_rate
     delay = Timing.of(rig).valve_delay if plant_delay is None else samples(plant_delay, fs)
-    return harness(rig, 1.0 / fs, delay, rig.file.controller.valve_time, measured)
+    return harness(rig, 1.0 / fs, delay, rig.file.valves.travel, measured)
 
 
 def loop_result(rig: Rig, ex: ExcitationSeries, rec: np.ndarray, mode: str, valves: list,
@@ -238,14 +238,15 @@ def controller_reference(rig: Rig) -> tuple[float, float]:
 
 def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
                controller_rig: Rig | None = None, progress=None, law: str | None = None,
-               design_rig: Rig | None = None) -> LoopResult:
+               design_rig: Rig | None = None, plant_delay: float | None = None) -> LoopResult:
     """Adaptive (estimator-driven) or oracle loop over the whole excitation. law: "paper" or
     "transient" (default: the controller rig's [controller] law); design_rig: the model file the
-    transient law was generated from (default the controller's rig)."""
+    transient law was generated from (default the controller's rig); plant_delay: the plant's
+    valve delay, s (default the rig file's [valves] delay)."""
     t0 = time.perf_counter()
     pc = PythonCounts(rig, oracle, controller_rig, law, design_rig)
     lw = pc.law
-    hs = loop_harness(rig, measured)
+    hs = loop_harness(rig, measured, plant_delay)
     f, nx = closed_loop_step(hs, pc.f, pc.size, lw)
     n = len(ex.t)
     out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy

@@ -20,12 +20,13 @@ import numpy as np
 from ..control.config import LAWS
 from ..control.switching import SwitchingController
 from ..errors import ModelFileError
+from ..identify.mass import startup_rig
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..signal_io import write_columns
 from ..util import atomic_write, write_json
 from .excitation import ExcitationSeries, build_excitation
-from .loop import LoopResult, fixed_schedule, run_closed, run_fixed
+from .loop import LoopResult, fixed_schedule, loop_harness, run_closed, run_fixed
 from .scenario import Scenario
 
 DEFAULT_MODES = ("adaptive", "oracle", "passive:*", "passive:optimal")
@@ -128,10 +129,12 @@ def _progress(label: str, total_s: float):
 
 def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = None,
                  controller_rig: Rig | None = None, progress: bool = True,
-                 c_controller=None, design_rig: Rig | None = None) -> ScenarioRun:
+                 c_controller=None, design_rig: Rig | None = None,
+                 plant_valve_delay: float | None = None) -> ScenarioRun:
     """Every mode of the scenario. c_controller: a `codegen.sil.CController`: the adaptive mode
     then runs on the generated C (estimator + controller, and the plant generated from the same
-    CasADi model), the others in Python."""
+    CasADi model), the others in Python. plant_valve_delay (s): the plant's valve delay
+    (default: the scenario's [loop] plant_valve_delay, else the model file's)."""
     t0 = time.perf_counter()
     if design_rig is None:
         # the transient law's matrices: the model file's (what `pneugen generate` emits)
@@ -139,8 +142,6 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
     if controller_rig is None:
         # the adaptive controller knows the model file and the mass of its start-up reading
         # (what the firmware does), not the plant's damping override
-        from ..identify.mass import startup_rig
-
         controller_rig = startup_rig(rig)
     if damping is not None:
         rig = with_damping(rig, damping)
@@ -153,12 +154,16 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
         want = ctl.best_pipes(ex.f_true)
     names = [p.name for p in rig.pipes]
     initial = names.index(sc.file.loop.initial_pipe) if sc.file.loop.initial_pipe else ctl.safe
+    pd = plant_valve_delay if plant_valve_delay is not None else sc.file.loop.plant_valve_delay
+    if pd is not None and not 0.0 <= pd <= 0.1:
+        raise ModelFileError(f"plant valve delay = {pd:g} s: must be in [0, 0.1] s")
     results = {}
     dur = float(ex.t[-1])
     for i, m in enumerate(modes):
         show = _progress(f"{sc.name}: {m} ({i + 1}/{len(modes)})", dur) if progress else None
         if m == "adaptive" and c_controller is not None:
-            r = c_controller.loop(ex, sc.file.loop.measured)
+            meas = sc.file.loop.measured
+            r = c_controller.loop(ex, meas, loop_harness(c_controller.rig, meas, pd))
             if show:
                 show(1.0)
         elif m.split(":")[0] in ("adaptive", "oracle"):
@@ -166,7 +171,8 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
             kind, _, law = m.partition(":")
             r = run_closed(rig, ex, sc.file.loop.measured, kind == "oracle",
                            None if kind == "oracle" else controller_rig, progress=show,
-                           law=law or None, design_rig=None if kind == "oracle" else design_rig)
+                           law=law or None, design_rig=None if kind == "oracle" else design_rig,
+                           plant_delay=pd)
         else:
             C, pipe = fixed_schedule(rig, len(ex.t), ex.t, m, sc.file.loop.switch, initial)
             r = run_fixed(rig, ex, C, pipe, m)

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from ..errors import ModelFileError
 from ..model.rigfile import Rig
-from ..schema import build, nonnegative, one_of, param, positive
+from ..schema import build, in_range, nonnegative, one_of, param, positive
 
 KINDS = ("piecewise", "harmonic", "chirp", "csv", "road")
 ROAD_CLASSES = "ABCDEFGH"
@@ -92,6 +92,9 @@ class Loop:
     sample_rate: float = param("Hz", nonnegative, default=0.0,
                                doc="the loop's sample rate this scenario was made for "
                                    "(0: the model file's [estimator] sample_rate)")
+    plant_valve_delay: float | None = param("s", in_range(0.0, 0.1), default=None,
+                                            doc="the plant's true valve delay (absent: the "
+                                                "model file's [valves] delay, the controller's)")
 
 
 @dataclass(frozen=True)
