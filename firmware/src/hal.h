@@ -11,18 +11,7 @@
 #include <stdint.h>
 
 /* what the application reports once per loop iteration (telemetry; the PIL reply) */
-typedef struct {
-  uint32_t seq;          /* iteration counter */
-  float f_hat;           /* estimated excitation frequency, Hz */
-  float quality;         /* 0..1 */
-  uint8_t valid;         /* the estimate is trusted */
-  uint8_t pipe;          /* the pipe the controller wants */
-  uint8_t valves;        /* the valve mask driven (bit k: valve of pipe k open) */
-  uint8_t state;         /* APP_STARTUP, APP_RUN, APP_REFUSED */
-  uint32_t faults;       /* active fault bits (APP_FAULT_*) */
-  uint32_t fault_count;  /* fault onsets since power-on */
-  uint32_t instructions; /* this iteration's length (PIL: exact instructions; board: cycles) */
-} hal_report_t;
+#include "pneugen_pil_protocol.h" /* hal_report_t: the REPORT frame */
 
 void hal_init(void);
 /* Block until the next sample instant. Returns 0, or 1 when the loop must stop (PIL: the host

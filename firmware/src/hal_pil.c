@@ -2,7 +2,7 @@
  *
  * Transport: ARM semihosting on two named pipes created by the host (pil_to_fw, pil_from_fw in
  * QEMU's working directory), lock-step: one pil_sample_t in, one report out per sample
- * (pil_protocol.h). QEMU runs with -icount shift=0, so virtual time advances exactly 1 ns per
+ * (generated/pneugen_pil_protocol.h). QEMU runs with -icount shift=0, so virtual time advances exactly 1 ns per
  * instruction and TIM2 (a 1 GHz counter in QEMU's STM32F405 model) counts instructions: the
  * HELLO frame carries a calibration (100 nops) that the host checks.
  *
@@ -13,7 +13,7 @@
 #include <stdint.h>
 
 #include "hal.h"
-#include "pil_protocol.h"
+#include "pneugen_pil_protocol.h"
 #include "fw_id.h"
 #include "pneugen_model.h"
 

@@ -8,6 +8,7 @@ Emitted (one C file and header per group, prefix `pneugen_`):
                              T_tr, valid, the coefficients (`identify.mass`)
     pneugen_model.h          the rig's parameters, initial states, layout constants, and what the
                              sources were built from (model sha256, generator sha256, CasADi)
+    pneugen_pil_protocol.h   the PIL protocol (`firmware.protocol`): frames, flags, fault bits
 
 The committed variant is float32 and float-clean in the source (`floatclean`); a double variant
 (same functions, casadi_real = double) is generated for the SIL reference build only. Each file
@@ -35,6 +36,7 @@ from ..control.switching import SwitchingController
 from ..control.transient import TransientLaw
 from ..errors import ModelFileError, PneugenError
 from ..estimators.windowed import WindowedEstimator
+from ..firmware import protocol as pil_protocol
 from ..identify.mass import mod2_layout, static_reading_function
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
@@ -48,7 +50,7 @@ API_DIR = ROOT / "firmware" / "api"
 # the sources whose change changes what is generated (their hash goes into pneugen_model.h)
 GENERATOR_SOURCES = ("model", "estimators", "control", "identify", "codegen/generate.py",
                      "codegen/floatclean.py", "symbolic.py", "schema.py", "sim/sensors.py",
-                     "firmware/config.py", "config")
+                     "firmware/config.py", "firmware/protocol.py", "config")
 MIN_WINDOW_SAMPLES = 16
 
 
@@ -301,6 +303,9 @@ def emit(rig: Rig, out_dir: Path, cfg: CodegenConfig | None = None) -> list[Path
     mh = out_dir / f"{cfg.prefix}model.h"
     mh.write_text(banner + model_header(rig, cfg.real, gen_hash, cfg.prefix))
     written.append(mh)
+    ph = out_dir / f"{cfg.prefix}pil_protocol.h"
+    ph.write_text(banner + pil_protocol.header())
+    written.append(ph)
     readme = out_dir / "README.md"
     readme.write_text(
         "# Generated C (do not edit)\n\n"

@@ -3,7 +3,7 @@ Python plant.
 
 Transport: semihosting file I/O on two named pipes in a temporary folder (QEMU's working
 directory): `pil_to_fw` (16-byte samples) and `pil_from_fw` (type word + fixed frames), see
-firmware/src/pil_protocol.h. Pipes keep bytes in order and never drop them; every read has a
+`firmware.protocol` (generated/pneugen_pil_protocol.h). Pipes keep bytes in order and never drop them; every read has a
 timeout; QEMU's exit is seen as the pipe's end of file after everything it wrote (a fatal
 frame) has been read, and QEMU is stopped in a `finally` (terminate, then
 kill), so no run hangs or leaves a process behind.
@@ -36,19 +36,18 @@ from ..identify.mass import startup_counts
 from ..model.rigfile import Rig
 from ..sim.harness import run_loop
 from ..sim.loop import loop_harness, loop_result
+from . import protocol as P
 
-PIL_HELLO, PIL_REPORT, PIL_WATCHDOG, PIL_FATAL = 0x4C454850, 0x50455250, 0x474457, 0x4C544146
-STOP, HANG, TIGHT_DEADLINE, CPU_FAULT = 1, 2, 4, 8
-HELLO = struct.Struct("<9I64s64s")
-REPORT = struct.Struct("<IffBBBBIII")
-SAMPLE = struct.Struct("<IiiIi")  # seq, lvdt, pressure, flags, measured (protocol 2)
-PIL_VERSION = 2  # firmware/src/pil_protocol.h
+PIL_HELLO, PIL_REPORT, PIL_WATCHDOG, PIL_FATAL = (P.TYPES[k] for k in
+                                                  ("HELLO", "REPORT", "WATCHDOG", "FATAL"))
+STOP, HANG, TIGHT_DEADLINE, CPU_FAULT = (P.FLAGS[k][0] for k in
+                                         ("STOP", "HANG", "TIGHT_DEADLINE", "CPU_FAULT"))
+HELLO, REPORT, SAMPLE = P.packer(P.HELLO), P.packer(P.REPORT), P.packer(P.SAMPLE)
+PIL_VERSION = P.VERSION
 BOOT_TIMEOUT = 30.0
 SPIN = 0.002
 STEP_TIMEOUT = 10.0
-STATES = {0: "startup", 1: "run", 2: "refused"}
-FAULTS = {0x01: "init_implausible", 0x02: "sensor_range", 0x04: "sensor_stuck",
-          0x08: "nonfinite", 0x10: "deadline", 0x20: "watchdog_reset", 0x40: "pressure_range"}
+STATES = P.STATES
 
 
 class PilError(PneugenError):
@@ -85,7 +84,7 @@ class Report:
     instructions: int
 
     def fault_names(self) -> list[str]:
-        return [n for b, n in FAULTS.items() if self.faults & b]
+        return P.fault_names(self.faults)
 
 
 @dataclass
