@@ -283,7 +283,7 @@ def cmd_firmware_report(args) -> int:
 
 
 def cmd_pil(args) -> int:
-    from .firmware.build import BUILD
+    from .firmware.build import pil_image
     from .firmware.pil import run_pil
     from .sim.excitation import build_excitation
     from .sim.run import ScenarioRun, summary_json
@@ -293,7 +293,7 @@ def cmd_pil(args) -> int:
 
     rig = _load(args)
     sc = load_scenario(args.scenario)
-    elf = Path(args.elf) if args.elf else BUILD / "pneugen-pil.elf"
+    elf = Path(args.elf) if args.elf else pil_image(rig)
     fs = rig.estimator.sample_rate
     ex = build_excitation(sc, rig, fs)
     pr = run_pil(rig, ex, sc.file.loop.measured, elf)
@@ -301,9 +301,7 @@ def cmd_pil(args) -> int:
     from .model import numeric as N
 
     ctl = SwitchingController(rig, sample_rate=fs)
-    want = None
-    if np.any(np.isfinite(ex.f_true)):
-        want = np.array([ctl.best_pipe(f) if np.isfinite(f) else -1 for f in ex.f_true])
+    want = ctl.best_pipes(ex.f_true) if np.any(np.isfinite(ex.f_true)) else None
     pr.result.mode = "adaptive"
     run = ScenarioRun(rig, sc, ex, {"adaptive": pr.result}, want,
                       math.sqrt(N.value(rig, "omega_tr_sq")) / (2 * math.pi),

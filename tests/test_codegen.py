@@ -279,3 +279,33 @@ def test_chirp_estimator_generates_and_matches(tmp_path, model_text):
     assert np.max(np.abs(c.f_hat - ref.f_hat) / np.maximum(ref.f_hat, 1)) <= 1e-12
     objs = m4_objects(gen, tmp_path / "o")
     assert "pneugen_estimator" in objs
+
+
+def test_simulate_c_runs_the_given_models_code(tmp_path, model_text):
+    """`simulate --controller c --model OTHER` builds the SIL library from OTHER's own generated
+    code (build/gen/<sha>/), not the committed generated/ of the default rig."""
+    import json
+
+    from pneugen.codegen.generate import model_sources
+    from pneugen.sim.run import run_scenario
+    from pneugen.sim.scenario import load_scenario
+
+    three = model_text.replace('[[pipe]]\nname = "wide"',
+                               '[[pipe]]\nname = "mid"\nrestriction = 3.0e-7\n\n'
+                               '[[pipe]]\nname = "wide"', 1)
+    p = tmp_path / "three.toml"
+    p.write_text(three)
+    rig = parse_rig(three, str(p), three.encode())
+    assert len(rig.pipes) == 3
+    gen = model_sources(rig)
+    assert gen != ROOT / "generated" and rig.sha256 in (gen / "pneugen_model.h").read_text()
+    c = CController(rig, "float")
+    assert c.model_sha256 == rig.sha256
+    sc = ROOT / "models" / "scenarios" / "fig8.toml"
+    cp = run_cli("simulate", "--model", p, "--scenario", sc, "--modes", "adaptive",
+                 "--controller", "c", "--json", check=True)
+    out = json.loads(cp.stdout)["modes"]["adaptive"]
+    # the float C of this model against its Python loop: the same closed loop
+    py = run_scenario(rig, load_scenario(sc), ["adaptive"], progress=False).results["adaptive"]
+    assert out["rms_x"] == pytest.approx(float(np.sqrt(np.mean(py.x[py.t >= 1.0] ** 2))),
+                                         rel=0.02)

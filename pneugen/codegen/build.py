@@ -25,7 +25,7 @@ import casadi as ca
 from ..errors import PneugenError, ToolMissingError
 from ..model.rigfile import Rig
 from ..sim.harness import Harness
-from .generate import API_DIR, DEFAULT_OUT, ROOT, CodegenConfig, emit
+from .generate import API_DIR, ROOT, CodegenConfig, emit, model_sources
 
 CSRC = Path(__file__).resolve().parent / "csrc"
 WARN = ["-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wfloat-conversion"]
@@ -82,15 +82,16 @@ def _key(*parts) -> str:
     return h.hexdigest()[:16]
 
 
-def sil_library(rig: Rig, real: str = "float", gen_dir: Path = DEFAULT_OUT,
+def sil_library(rig: Rig, real: str = "float", gen_dir: Path | None = None,
                 cache: Path | None = None) -> Path:
-    """Build (or reuse) the host SIL shared library; returns its path."""
+    """Build (or reuse) the host SIL shared library; returns its path. gen_dir: the float
+    sources (default: this model's, `generate.model_sources`)."""
     cc = tool("gcc", "gcc")
     cache = Path(cache or ROOT / "build" / "sil")
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp)
         if real == "float":
-            gen = Path(gen_dir)
+            gen = Path(gen_dir) if gen_dir is not None else model_sources(rig)
             if not all((gen / f).exists() for f in GENERATED_C):
                 raise PneugenError(f"{gen}: the generated sources are missing (run pneugen generate)")
             for f in gen.iterdir():

@@ -345,6 +345,29 @@ def generate(rig: Rig, out_dir: Path = DEFAULT_OUT, cfg: CodegenConfig | None = 
     return {"files": [str(out_dir / f.name) for f in files], "seconds": time.perf_counter() - t0}
 
 
+def _header_hashes(gen_dir: Path) -> tuple[str | None, str | None]:
+    """(model sha256, generator sha256) that gen_dir/pneugen_model.h was generated from."""
+    try:
+        text = (Path(gen_dir) / "pneugen_model.h").read_text()
+    except OSError:
+        return None, None
+    m = re.search(r'MODEL_SHA256 "(\w+)"', text)
+    g = re.search(r'GENERATOR_SHA256 "(\w+)"', text)
+    return (m.group(1) if m else None), (g.group(1) if g else None)
+
+
+def model_sources(rig: Rig) -> Path:
+    """The float sources of this model: generated/ when its header carries the model's and the
+    generator's sha256, else generated once into build/gen/<model sha>-<generator sha>/."""
+    gh = generator_hash()
+    if _header_hashes(DEFAULT_OUT) == (rig.sha256, gh):
+        return DEFAULT_OUT
+    out = ROOT / "build" / "gen" / f"{rig.sha256[:16]}-{gh[:8]}"
+    if _header_hashes(out) != (rig.sha256, gh):
+        generate(rig, out)
+    return out
+
+
 def check(rig: Rig, out_dir: Path = DEFAULT_OUT) -> str:
     """'' if out_dir equals a fresh generation, else a unified diff (first differences)."""
     import difflib

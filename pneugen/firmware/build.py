@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ..codegen.build import M4_FLAGS, WARN, run, tool
 from ..config.timing import Timing
-from ..codegen.generate import API_DIR, DEFAULT_OUT, ROOT, check
+from ..codegen.generate import API_DIR, DEFAULT_OUT, ROOT, check, model_sources
 from ..errors import ModelFileError, PneugenError
 from ..model.rigfile import Rig
 
@@ -123,6 +123,19 @@ def build_image(rig: Rig, kind: str, gen_dir: Path = DEFAULT_OUT, out_dir: Path 
         for p in (elf, mp):
             os.replace(p, out_dir / p.name)
     return Image(kind, out_dir / elf.name, out_dir / mp.name, objs_final, usage, gsha, rig.sha256)
+
+
+def pil_image(rig: Rig) -> Path:
+    """The PIL image of this model: firmware/build/pneugen-pil.elf when generated/ is this
+    model's (`pneugen firmware build`), else built once from the model's own generated sources
+    (build/gen/<model sha>-<generator sha>/firmware/)."""
+    gen = model_sources(rig)
+    if gen == DEFAULT_OUT:
+        return BUILD / "pneugen-pil.elf"
+    elf = gen / "firmware" / "pneugen-pil.elf"
+    if not elf.exists():
+        build_image(rig, "pil", gen, gen / "firmware", check_generated=False)
+    return elf
 
 
 def build_all(rig: Rig, gen_dir: Path = DEFAULT_OUT, out_dir: Path = BUILD) -> dict[str, Image]:
