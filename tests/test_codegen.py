@@ -244,7 +244,7 @@ def test_thin_c_driver_equals_the_generic_driver(rig, libs, name):
     driver (sim.harness.run_loop) with the same library as the controller, every sample."""
     import dataclasses
 
-    from pneugen.codegen.generate import controller_layout
+    from pneugen.control.laws import layout
     from pneugen.sim.excitation import build_excitation
     from pneugen.sim.harness import run_loop
     from pneugen.sim.loop import loop_harness, loop_result
@@ -255,7 +255,7 @@ def test_thin_c_driver_equals_the_generic_driver(rig, libs, name):
     n = 20000
     ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
                              f_true=ex.f_true[:n])
-    _, valves, safe = controller_layout(rig)
+    _, valves, safe = layout(rig)
     meas = sc.file.loop.measured
     for real in ("double", "float"):
         fast = libs[real].loop(ex, meas)

@@ -32,8 +32,7 @@ import numpy as np
 
 from .. import __version__
 from ..config.timing import Timing
-from ..control.switching import SwitchingController
-from ..control.transient import TransientLaw
+from ..control import laws
 from ..errors import ModelFileError, PneugenError
 from ..estimators.windowed import WindowedEstimator
 from ..firmware import protocol as pil_protocol
@@ -107,31 +106,12 @@ def validate(rig: Rig) -> None:
         raise ModelFileError(f"{rig.source}: omega_tr is not finite")
 
 
-def controller_function(rig: Rig, prefix: str = "pneugen_") -> ca.Function:
-    """The valve law's step of the rig file's [controller] law."""
-    fs = rig.estimator.sample_rate
-    if rig.file.controller.law == "transient":
-        return TransientLaw(rig, sample_rate=fs).step_function(f"{prefix}controller_step")
-    return SwitchingController(rig, sample_rate=fs).step_function(f"{prefix}controller_step",
-                                                                  runtime_coefficients=True)
-
-
-def controller_layout(rig: Rig) -> tuple[list[float], list[int], int]:
-    """(initial law state, valve mask per configuration, safe configuration)."""
-    fs = rig.estimator.sample_rate
-    if rig.file.controller.law == "transient":
-        tl = TransientLaw(rig, sample_rate=fs)
-        return tl.initial_state(), [c.valves for c in tl.d.configs], tl.paper.safe
-    ctl = SwitchingController(rig, sample_rate=fs)
-    return ctl.initial_state(), [1 << k for k in range(len(rig.pipes))], ctl.safe
-
-
 def functions(rig: Rig, prefix: str = "pneugen_") -> dict[str, list[ca.Function]]:
     """The CasADi functions per output file stem."""
     est = WindowedEstimator(rig.estimator)
     return {
         f"{prefix}estimator": list(est.piece_functions(prefix).values()),
-        f"{prefix}controller": [controller_function(rig, prefix)],
+        f"{prefix}controller": [laws.step_function(rig, f"{prefix}controller_step")],
         f"{prefix}init": [static_reading_function(rig, f"{prefix}init_reading")],
     }
 
@@ -180,8 +160,8 @@ def _estimator_defines(est: WindowedEstimator, P: str) -> list[str]:
 
 
 def _controller_defines(rig: Rig, P: str) -> list[str]:
-    ctl_init, ctl_valves, ctl_safe = controller_layout(rig)
-    safe_pipe = SwitchingController(rig, sample_rate=rig.estimator.sample_rate).safe
+    ctl_init, ctl_valves, ctl_safe = laws.layout(rig)
+    safe_pipe = laws.switching(rig, rig.estimator.sample_rate).safe
     return ["/* controller ([controller]) and pipes; a configuration is a valve state: the",
             "   paper law's are the pipes, the transient law's the pipes then all shut */",
             f"#define {P}N_PIPES {len(rig.pipes)}",
@@ -222,8 +202,8 @@ def _initial_arrays(rig: Rig, est: WindowedEstimator, real: str, prefix: str) ->
     P = prefix.upper()
     lay = est.layout
     chains, glob = lay.split(est.initial_state())
-    ctl_init, ctl_valves, _ = controller_layout(rig)
-    ctl = SwitchingController(rig, sample_rate=rig.estimator.sample_rate)
+    ctl_init, ctl_valves, _ = laws.layout(rig)
+    ctl = laws.switching(rig, rig.estimator.sample_rate)
     return [_array(f"{prefix}est_chain_init", [[c[k] for k in lay.chain_fields] for c in chains],
                    real, f"[{P}EST_CHAINS][{P}EST_CHAIN_SIZE]"),
             _array(f"{prefix}est_glob_init", [glob[k] for k in lay.global_fields], real,

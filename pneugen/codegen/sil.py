@@ -13,12 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..control.laws import layout
 from ..identify.mass import startup_counts
 from ..model.rigfile import Rig
 from ..sim.harness import Harness, exogenous
 from ..sim.loop import loop_harness, loop_result
 from .build import harness_library, sil_library
-from .generate import controller_layout
 
 _D = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _I = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
@@ -117,7 +117,7 @@ class CController:
         returns a `sim.loop.LoopResult`."""
         rig = self.rig
         hs = hs or loop_harness(rig, measured)
-        _, valves, safe = controller_layout(rig)
+        _, valves, safe = layout(rig)
         hl = C.CDLL(str(harness_library(hs)))
         fn = [C.cast(getattr(hl, f"pneugen_harness_{k}"), C.c_void_p) for k in ("sense", "advance")]
         exo = np.ascontiguousarray(exogenous(ex).T)

@@ -8,6 +8,7 @@ C_r. "paper": the pipe with the lowest |X/Y| (`control.switching`, configuration
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -29,6 +30,49 @@ class LoopLaw:
     step: object  # (state, f, valid, x_meas, p_meas) -> (state_next, config, healthy) (SX)
 
 
+@functools.lru_cache(maxsize=32)
+def switching(rig: Rig, sample_rate: float, cfg: ControllerConfig | None = None
+              ) -> SwitchingController:
+    """The paper law's controller of rig (built once per rig, rate and [controller])."""
+    return SwitchingController(rig, cfg or rig.file.controller, float(sample_rate))
+
+
+@functools.lru_cache(maxsize=32)
+def transient(rig: Rig, sample_rate: float, cfg: ControllerConfig | None = None) -> TransientLaw:
+    """The transient law of rig (its design, expm, Lyapunov, ss2tf: once per rig and rate)."""
+    return TransientLaw(rig, cfg or rig.file.controller, float(sample_rate))
+
+
+def law_of(rig: Rig, sample_rate: float | None = None, law: str | None = None,
+           cfg: ControllerConfig | None = None) -> SwitchingController | TransientLaw:
+    """The factory: the law named `law` (default: the rig file's [controller] law) -- the one
+    place where the paper or the transient law is chosen."""
+    cfg = cfg or rig.file.controller
+    law = law or cfg.law
+    fs = rig.estimator.sample_rate if sample_rate is None else sample_rate
+    if law == "paper":
+        return switching(rig, fs, cfg)
+    if law != "transient":
+        raise ValueError(f"unknown law {law!r}")
+    return transient(rig, fs, cfg)
+
+
+def layout(rig: Rig, law: str | None = None) -> tuple[list[float], list[int], int]:
+    """(initial law state, valve mask per configuration, safe configuration) of the law."""
+    lw = law_of(rig, law=law)
+    if isinstance(lw, TransientLaw):
+        return lw.initial_state(), [c.valves for c in lw.d.configs], lw.paper.safe
+    return lw.initial_state(), [1 << k for k in range(len(rig.pipes))], lw.safe
+
+
+def step_function(rig: Rig, name: str) -> ca.Function:
+    """The law's step as the C is generated from it (paper law: mod2 an input)."""
+    lw = law_of(rig)
+    if isinstance(lw, TransientLaw):
+        return lw.step_function(name)
+    return lw.step_function(name, runtime_coefficients=True)
+
+
 def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
              cfg: ControllerConfig | None = None, reference: tuple | None = None,
              design_rig: Rig | None = None) -> LoopLaw:
@@ -37,9 +81,9 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
     p_gauge) of the start-up reading; design_rig: the rig the transient law's matrices are
     generated for (the model file's, as in the firmware; default `rig`)."""
     cfg = cfg or rig.file.controller
-    law = law or cfg.law
-    if law == "paper":
-        ctl = SwitchingController(rig, cfg, sample_rate)
+    lw = law_of(design_rig or rig, sample_rate, law, cfg)
+    if isinstance(lw, SwitchingController):
+        ctl = law_of(rig, sample_rate, law, cfg)  # the paper law: the controller's own mass
 
         def step(cs, f, v, xm, pm):
             new, pipe = ctl.step([cs[0], cs[1]], f, v, CasadiOps)
@@ -47,11 +91,9 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
 
         return LoopLaw("paper", ctl.initial_state(), [1 << k for k in range(len(rig.pipes))],
                        [p.restriction for p in rig.pipes], ctl.safe, step)
-    if law != "transient":
-        raise ValueError(f"unknown law {law!r}")
-    tl = TransientLaw(design_rig or rig, cfg, sample_rate)
+    tl = lw
     ref = reference if reference is not None else (0.0, rig.static_gauge_pressure)
-    mod2 = ca.DM(SwitchingController(rig, cfg, sample_rate).coefficient_vector())
+    mod2 = ca.DM(switching(rig, sample_rate, cfg).coefficient_vector())
 
     def step_t(cs, f, v, xm, pm):
         st, c, diag = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0)

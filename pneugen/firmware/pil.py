@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.build import tool
-from ..codegen.generate import controller_layout
+from ..control.laws import layout
 from ..errors import PneugenError
 from ..identify.mass import startup_counts
 from ..model.rigfile import Rig
@@ -325,7 +325,7 @@ def run_pil(rig: Rig, ex, measured: str, elf: Path, static_reading=None,
     Functions the Python loop inlines and the SIL build generates).
     static_reading: (pressure counts, LVDT counts) of the start-up frames (default: the rig at
     rest at its operating point). flags_at: {sample index: PIL flags} (tests)."""
-    _, valves, safe = controller_layout(rig)
+    _, valves, safe = layout(rig)
     hs = loop_harness(rig, measured)
     ch = rig.characteristic
 
