@@ -140,51 +140,53 @@ int pneugen_step_counts(int32_t measured, int32_t lvdt, int32_t pressure, pneuge
                       reading(pressure, p_top, pneugen_pressure_from_counts(pressure)), out);
 }
 
-int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out) {
-  casadi_real yv, good, w0, f0, L0, f_hat, valid, quality, pipe;
-#if PNEUGEN_LAW_TRANSIENT
-  casadi_real ready, diag[3];
-#endif
+/* estimator 1: input (faults, noise estimate); the sample's value and whether it is good */
+static void est_input(casadi_real sample, casadi_real *yv, casadi_real *good) {
+  arg[0] = GLOB;
+  arg[1] = &sample;
+  res[0] = GLOB_NEXT;
+  res[1] = yv;
+  res[2] = good;
+  pneugen_est_input(arg, res, iw, w, 0);
+  glob_sel ^= 1;
+}
+
+/* estimator 2-3: every chain accumulates the sample; the chain in position 0 is evaluated (and
+ * maybe restarted): its weight, frequency and likelihood */
+static void est_chains(casadi_real *yv, casadi_real *good, casadi_real *w0, casadi_real *f0,
+                       casadi_real *L0) {
+  int p, k;
+  for (p = 0; p < K; ++p) {
+    k = (pos0 + p) % K;
+    arg[0] = CHAIN(k);
+    arg[1] = yv;
+    arg[2] = good;
+    res[0] = CHAIN_NEXT(k);
+    pneugen_est_update(arg, res, iw, w, 0);
+    chain_sel[k] ^= 1;
+  }
+  arg[0] = CHAIN(pos0);
+  arg[1] = yv;
+  arg[2] = good;
+  arg[3] = GLOB;
+  res[0] = CHAIN_NEXT(pos0);
+  res[1] = GLOB_NEXT;
+  res[2] = w0;
+  res[3] = f0;
+  res[4] = L0;
+  pneugen_est_evaluate(arg, res, iw, w, 0);
+  chain_sel[pos0] ^= 1;
+  glob_sel ^= 1;
+}
+
+/* estimator 4: the weighted mean of the usable chains, in position order; then rotate */
+static void est_output(casadi_real *w0, casadi_real *f0, casadi_real *L0, casadi_real *f_hat,
+                       casadi_real *valid, casadi_real *quality) {
   casadi_real ws[K], wfs[K], wqs[K];
 #if PNEUGEN_EST_CHIRP
   casadi_real phi2;
 #endif
   int p, k;
-  static int first = 1;
-  if (first && !initialised) pneugen_reset();
-  first = 0;
-  /* 1. input: faults, noise estimate */
-  arg[0] = GLOB;
-  arg[1] = &sample;
-  res[0] = GLOB_NEXT;
-  res[1] = &yv;
-  res[2] = &good;
-  pneugen_est_input(arg, res, iw, w, 0);
-  glob_sel ^= 1;
-  /* 2. every chain accumulates the sample */
-  for (p = 0; p < K; ++p) {
-    k = (pos0 + p) % K;
-    arg[0] = CHAIN(k);
-    arg[1] = &yv;
-    arg[2] = &good;
-    res[0] = CHAIN_NEXT(k);
-    pneugen_est_update(arg, res, iw, w, 0);
-    chain_sel[k] ^= 1;
-  }
-  /* 3. the chain in position 0 is evaluated (and maybe restarted) */
-  arg[0] = CHAIN(pos0);
-  arg[1] = &yv;
-  arg[2] = &good;
-  arg[3] = GLOB;
-  res[0] = CHAIN_NEXT(pos0);
-  res[1] = GLOB_NEXT;
-  res[2] = &w0;
-  res[3] = &f0;
-  res[4] = &L0;
-  pneugen_est_evaluate(arg, res, iw, w, 0);
-  chain_sel[pos0] ^= 1;
-  glob_sel ^= 1;
-  /* 4. output: the weighted mean of the usable chains, in position order */
   for (p = 0; p < K; ++p) {
     k = (pos0 + p) % K;
     ws[p] = CHAIN(k)[PNEUGEN_EST_W_INDEX];
@@ -194,47 +196,67 @@ int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneu
   arg[0] = ws;
   arg[1] = wfs;
   arg[2] = wqs;
-  arg[3] = &w0;
-  arg[4] = &f0;
-  arg[5] = &L0;
+  arg[3] = w0;
+  arg[4] = f0;
+  arg[5] = L0;
   arg[6] = GLOB;
   res[0] = GLOB_NEXT;
-  res[1] = &f_hat;
-  res[2] = &valid;
-  res[3] = &quality;
+  res[1] = f_hat;
+  res[2] = valid;
+  res[3] = quality;
 #if PNEUGEN_EST_CHIRP
   res[4] = &phi2;
 #endif
   pneugen_est_output(arg, res, iw, w, 0);
   glob_sel ^= 1;
   pos0 = (pos0 + 1) % K; /* rotate: the next chain moves to position 0 */
-  /* 5. controller (held until initialised). Paper law: the pipe with the lowest |X/Y| at
-   * f_hat. Transient law: observer + valve moves around that choice (control/transient.py). */
-  {
-    casadi_real gate = initialised ? valid : (casadi_real)0;
-    arg[0] = CTL;
-    arg[1] = &f_hat;
-    arg[2] = &gate;
+}
+
+/* 5. controller (held until initialised). Paper law: the pipe with the lowest |X/Y| at f_hat.
+ * Transient law: observer + valve moves around that choice (control/transient.py). Returns the
+ * observer's health (1 for the paper law). */
+static int controller(casadi_real *f_hat, casadi_real valid, casadi_real *lvdt,
+                      casadi_real *p_gauge, casadi_real *pipe) {
+  casadi_real gate = initialised ? valid : (casadi_real)0;
+  arg[0] = CTL;
+  arg[1] = f_hat;
+  arg[2] = &gate;
 #if PNEUGEN_LAW_TRANSIENT
-    ready = initialised ? (casadi_real)1 : (casadi_real)0;
-    arg[3] = &lvdt;
-    arg[4] = &p_gauge;
-    arg[5] = ref;
-    arg[6] = mod2;
-    arg[7] = &ready;
-    res[0] = CTL_NEXT;
-    res[1] = &pipe;
-    res[2] = diag;
+  casadi_real ready = initialised ? (casadi_real)1 : (casadi_real)0, diag[3];
+  arg[3] = lvdt;
+  arg[4] = p_gauge;
+  arg[5] = ref;
+  arg[6] = mod2;
+  arg[7] = &ready;
+  res[0] = CTL_NEXT;
+  res[1] = pipe;
+  res[2] = diag;
 #else
-    (void)lvdt;
-    (void)p_gauge;
-    arg[3] = mod2;
-    res[0] = CTL_NEXT;
-    res[1] = &pipe;
+  (void)lvdt;
+  (void)p_gauge;
+  arg[3] = mod2;
+  res[0] = CTL_NEXT;
+  res[1] = pipe;
 #endif
-    pneugen_controller_step(arg, res, iw, w, 0);
-    ctl_sel ^= 1;
-  }
+  pneugen_controller_step(arg, res, iw, w, 0);
+  ctl_sel ^= 1;
+#if PNEUGEN_LAW_TRANSIENT
+  return diag[0] > (casadi_real)0.5;
+#else
+  return 1;
+#endif
+}
+
+int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out) {
+  casadi_real yv, good, w0, f0, L0, f_hat, valid, quality, pipe;
+  int healthy;
+  static int first = 1;
+  if (first && !initialised) pneugen_reset();
+  first = 0;
+  est_input(sample, &yv, &good);
+  est_chains(&yv, &good, &w0, &f0, &L0);
+  est_output(&w0, &f0, &L0, &f_hat, &valid, &quality);
+  healthy = controller(&f_hat, valid, &lvdt, &p_gauge, &pipe);
   if (out) {
     out->f_hat = f_hat;
     out->quality = quality;
@@ -242,11 +264,7 @@ int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneu
     out->pipe = (int)(pipe + (casadi_real)0.5);
     if (out->pipe < 0 || out->pipe >= PNEUGEN_N_CONFIGS) out->pipe = PNEUGEN_SAFE_CONFIG;
     out->valves = pneugen_config_valves[out->pipe];
-#if PNEUGEN_LAW_TRANSIENT
-    out->healthy = diag[0] > (casadi_real)0.5;
-#else
-    out->healthy = 1;
-#endif
+    out->healthy = healthy;
     out->initialised = initialised;
     out->sample_good = good > (casadi_real)0.5;
   }

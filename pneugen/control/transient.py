@@ -322,17 +322,36 @@ class TransientLaw:
         """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
         Returns (state_next, configuration index, diagnostics (healthy, nis, J_stay))."""
-        d = self.d
-        L = self.layout
+        z, Pm, g = self._unpack(X)
+        omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
+        zu, Pu, nis_f, healthy_for, healthy = self._update(z, Pm, g, x_meas, p_meas, ref)
+        # ---- 2. the paper's law: the target (and the fallback)
+        pst, target = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
+                                      CasadiOps, [mod2[i] for i in range(mod2.numel())])
+        c1, s1, Pis = self._forced(omega)
+        want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy)
+        cmd_n, prev_n, since_n, tokens_n, applied = self._gate(g, want, target, valid, ready,
+                                                               healthy)
+        zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied)
+        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
+                                since_n, tokens_n, nis_f, healthy_for)
+        return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+
+    def _unpack(self, X):
+        """(observer state z, its covariance P, the named scalars) of the law's state."""
         z = X[0:NZ]
         Pm = ca.SX(NZ, NZ)
         for k, (i, j) in enumerate(_tri_index()):
             Pm[i, j] = X[NZ + k]
             Pm[j, i] = X[NZ + k]
-        g = {name: X[L.index(name)] for name in
+        g = {name: X[self.layout.index(name)] for name in
              ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for")}
-        omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
-        # ---- 1. measurement update (x, p_s deviations from the start-up reading, scaled)
+        return z, Pm, g
+
+    def _update(self, z, Pm, g, x_meas, p_meas, ref):
+        """1. measurement update (x, p_s deviations from the start-up reading, scaled), the
+        innovation filter and the observer's health."""
+        d = self.d
         mx = (x_meas - ref[0]) / SCALE[0]
         mp = (p_meas - ref[1]) / SCALE[2]
         plaus = ca.logic_and(ca.fabs(x_meas - ref[0]) < d.x_limit,
@@ -363,12 +382,12 @@ class TransientLaw:
         healthy = healthy_for >= d.recover
         nis_f = ca.if_else(diverged, 0.0, nis_f)
         Pu = ca.if_else(diverged, ca.diag(ca.DM(P0)), Pu)
-        xi, w = zu[0:4], zu[4:6]
-        # ---- 2. the paper's law: the target (and the fallback)
-        pst, ppipe = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
-                                     CasadiOps, [mod2[i] for i in range(mod2.numel())])
-        target = ppipe
-        # ---- 3. forced responses and rotations
+        return zu, Pu, nis_f, healthy_for, healthy
+
+    def _forced(self, omega):
+        """3. the one-sample rotation (c1, s1) at omega and every configuration's forced
+        response matrix Pi (4 x 2)."""
+        d = self.d
         th = omega * d.dt
         th2 = th * th
         c1 = 1 - th2 / 2 * (1 - th2 / 12 * (1 - th2 / 30))
@@ -380,7 +399,13 @@ class TransientLaw:
             for i, (re, im) in enumerate(rows):
                 Pi[i, 0], Pi[i, 1] = re, im
             Pis.append(Pi)
-        cmd, since = g["cmd"], g["since"]
+        return c1, s1, Pis
+
+    def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy):
+        """The configuration the law wants: the predicted free energy J of every configuration
+        a horizon after a command would act; a move must gain `band` and the noise floor."""
+        d = self.d
+        xi, w = zu[0:4], zu[4:6]
         P_t = _sel_mat(target, d.P, symmetric=True)
         cd, sd = _rot_pow(c1, s1, d.delay)
         ch, sh = _rot_pow(c1, s1, d.delay + d.horizon)
@@ -416,7 +441,13 @@ class TransientLaw:
         want_t = ca.if_else(small, target,
                             ca.if_else(ca.logic_and(gain > self.cfg.band * J_stay, gain > floor),
                                        best, cmd))
-        want = ca.if_else(healthy, want_t, target)
+        return ca.if_else(healthy, want_t, target), J_stay
+
+    def _gate(self, g, want, target, valid, ready, healthy):
+        """Whether the move happens (gap, token bucket, a valid estimate), and the command
+        state after it; `applied`: the configuration acting at the valves."""
+        d = self.d
+        cmd, since = g["cmd"], g["since"]
         tokens = ca.fmin(g["tokens"] + d.token_rate, d.burst)
         # a move away from the target keeps a token to come back with
         need = ca.if_else(want == target, 1.0, 2.0)
@@ -434,7 +465,11 @@ class TransientLaw:
         since_n = ca.if_else(switch, 0.0, ca.fmin(since + 1.0, 1e9))
         tokens_n = ca.if_else(switch, tokens - 1.0, tokens)
         applied = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
-        # ---- 4. observer prediction to the next sample under the configuration that acts
+        return cmd_n, prev_n, since_n, tokens_n, applied
+
+    def _predict(self, zu, Pu, Pis, c1, s1, applied):
+        """4. observer prediction to the next sample under the configuration that acts."""
+        d = self.d
         Pi_a = _sel(applied, Pis)
         Ad_a = _sel_mat(applied, d.Ad)
         R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
@@ -442,9 +477,7 @@ class TransientLaw:
         F = ca.vertcat(ca.horzcat(Ad_a, G), ca.horzcat(ca.SX(2, 4), R))
         zp = ca.mtimes(F, zu)
         Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd))
-        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
-                                since_n, tokens_n, nis_f, healthy_for)
-        return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+        return zp, Pp
 
     def step_function(self, name: str = "pneugen_transient_step") -> ca.Function:
         """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready) -> (state_next, config,
