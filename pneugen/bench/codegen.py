@@ -21,7 +21,10 @@ from pathlib import Path
 
 from ..budgets import GENERATE_SECONDS_MAX, SIL_SPEEDUP_MIN, verdict
 from ..codegen.cost import cost_report, format_report
+from ..codegen.sil import CController
 from ..model.rigfile import Rig
+from ..sim.excitation import build_excitation
+from ..sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -40,10 +43,6 @@ def generate_clean_seconds() -> float:
 
 
 def sil_loop_speedup(rig: Rig, scenario: Path = ROOT / "models" / "scenarios" / "fig9.toml") -> dict:
-    from ..codegen.sil import CController
-    from ..sim.excitation import build_excitation
-    from ..sim.scenario import load_scenario
-
     sc = load_scenario(scenario)
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     c = CController(rig, "float")

@@ -23,11 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..budgets import CODEGEN, verdict
 from ..errors import PneugenError
 from ..estimators.windowed import flop_count
 from ..model.rigfile import Rig
 from .build import API_DIR, CSRC, GENERATED_C, M4_FLAGS, WARN, run, tool
 from .generate import emit, functions
+from .sil import CController
 
 M4_SIZE_FLAGS = ["-std=c99", "-Os", "-fno-math-errno", "-ffunction-sections", "-fdata-sections"]
 HOST_SIZE_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-ffunction-sections", "-fdata-sections"]
@@ -311,8 +313,6 @@ def host_instructions(gen_dir: Path, work: Path, n: int, fs: float) -> dict[str,
 # ---------------------------------------------------------------------------- report
 
 def host_ns_per_step(rig: Rig, seconds: float = 200.0, repeats: int = 5) -> dict:
-    from .sil import CController
-
     fs = rig.estimator.sample_rate
     t = np.arange(int(seconds * fs)) / fs
     y = 3e-3 * np.sin(2 * np.pi * (0.5 * t + 9.5 / (2 * seconds) * t**2))
@@ -388,8 +388,6 @@ def cost_report(rig: Rig, gen_dir: Path | None = None, timing: bool = True,
 
 
 def format_report(rep: dict) -> str:
-    from ..budgets import CODEGEN, verdict
-
     lines = [f"generated C cost: {rep['model']}, {rep['estimator']} estimator, "
              f"{rep['sample_rate']:g} Hz",
              f"{'function':28s} {'ops':>5s} {'arg':>4s} {'res':>4s} {'iw':>3s} {'w':>4s} "

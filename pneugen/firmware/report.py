@@ -35,7 +35,10 @@ from ..codegen.cost import FORBIDDEN, binary_graph, worst_depth
 from ..codegen.generate import DEFAULT_OUT, ROOT, generate
 from ..errors import PneugenError
 from ..model.rigfile import Rig
+from ..sim.excitation import build_excitation
+from ..sim.scenario import load_scenario
 from .build import BUILD, build_image
+from .pil import run_pil
 
 EXCEPTION_FRAME = 104 + 4
 EXCITATION_SECONDS = 20.0
@@ -130,10 +133,6 @@ def stack(elf: Path, kind: str) -> dict:
 
 
 def instructions(rig: Rig, elf: Path, scenario: str) -> dict:
-    from ..sim.excitation import build_excitation
-    from ..sim.scenario import load_scenario
-    from .pil import run_pil
-
     sc = load_scenario(ROOT / "models" / "scenarios" / f"{scenario}.toml")
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     n = min(len(ex.t), int(EXCITATION_SECONDS * rig.estimator.sample_rate))

@@ -30,7 +30,7 @@ from ..control.config import ControllerConfig
 from ..estimators.config import EstimatorConfig
 from ..firmware.config import FirmwareConfig
 from ..sim.sensors import SensorsConfig
-from ..schema import build, in_range, nonempty, nonnegative, one_of, param, positive, strictly_increasing
+from ..schema import build, check_fields, in_range, nonempty, nonnegative, one_of, param, positive, strictly_increasing
 from . import symbols as S
 from .characteristic import LinearCharacteristic, PolynomialCharacteristic
 from .pipe import restriction_from_size
@@ -229,27 +229,20 @@ class Rig:
 
     def with_controller(self, **changes) -> "Rig":
         """The same rig with other [controller] settings (e.g. law="paper"), checked."""
-        import dataclasses
-
-        from ..schema import check_fields
-
-        ctl = dataclasses.replace(self.file.controller, **changes)
-        problem = check_fields(ctl)
-        if problem:
-            raise ModelFileError(f"{self.source}: [controller] {problem}")
-        return dataclasses.replace(self, file=dataclasses.replace(self.file, controller=ctl))
+        return self._with_table("controller", changes)
 
     def with_valves(self, **changes) -> "Rig":
         """The same rig with other [valves] settings (e.g. delay=0.02), checked."""
+        return self._with_table("valves", changes)
+
+    def _with_table(self, name: str, changes: dict) -> "Rig":
         import dataclasses
 
-        from ..schema import check_fields
-
-        v = dataclasses.replace(self.file.valves, **changes)
-        problem = check_fields(v)
+        t = dataclasses.replace(getattr(self.file, name), **changes)
+        problem = check_fields(t)
         if problem:
-            raise ModelFileError(f"{self.source}: [valves] {problem}")
-        return dataclasses.replace(self, file=dataclasses.replace(self.file, valves=v))
+            raise ModelFileError(f"{self.source}: [{name}] {problem}")
+        return dataclasses.replace(self, file=dataclasses.replace(self.file, **{name: t}))
 
     def with_estimator(self, **changes) -> "Rig":
         """The same rig with other [estimator] settings (e.g. kind="chirp"), checked."""

@@ -25,6 +25,7 @@ import numpy as np
 from ..config.timing import Timing, samples
 from ..control.laws import LoopLaw, loop_law
 from ..estimators.windowed import CasadiOps, WindowedEstimator
+from ..identify.mass import reading_from_counts, startup_counts
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from .excitation import ExcitationSeries
@@ -230,8 +231,6 @@ def loop_result(rig: Rig, ex: ExcitationSeries, rec: np.ndarray, mode: str, valv
 
 def controller_reference(rig: Rig) -> tuple[float, float]:
     """(x, p_gauge) of the quantised start-up reading (what the firmware's observer references)."""
-    from ..identify.mass import reading_from_counts, startup_counts
-
     p, z = reading_from_counts(rig, *startup_counts(rig))
     return z - rig.z0, p
 

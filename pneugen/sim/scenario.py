@@ -30,6 +30,7 @@ from pathlib import Path
 
 
 from ..errors import ModelFileError
+from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..schema import build, in_range, nonnegative, one_of, param, positive
 
@@ -144,8 +145,6 @@ def resolve_frequency(value: float | str, rig: Rig, where: str) -> float:
     if not m:
         raise ModelFileError(f"{where} = {value!r}: must be a number (Hz), 'peak:<pipe>', 'f_tr' "
                              f"or '<name>*<factor>'")
-    from ..model import numeric as N
-
     if m.group("pipe"):
         f = N.peak(rig, rig.pipe(m.group("pipe")).restriction)[0] / (2 * math.pi)
     else:

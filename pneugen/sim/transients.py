@@ -25,6 +25,7 @@ from ..model import symbols as S
 from ..model import transient as TR
 from ..model.derivation import derive
 from ..model.rigfile import Rig
+from .plant import plant
 from .excitation import ExcitationSeries
 from .loop import LoopResult
 
@@ -51,8 +52,6 @@ def quasi_steady(rig: Rig, C_r: float, ex: ExcitationSeries, n: int | None = Non
 
 def acceleration(rig: Rig, states: np.ndarray, y: np.ndarray, yd: np.ndarray, C_r: np.ndarray):
     """x'' from the state (the pressures carry it), by the plant's right-hand side."""
-    from .plant import plant
-
     f = plant(rig, 1e-3).rhs
     out = np.array(f.map(len(y))(states.T, np.vstack([y, yd]), C_r[None, :]))
     return out[1]
