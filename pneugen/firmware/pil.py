@@ -16,6 +16,7 @@ overhead, or the run is refused); it is of instructions, not cycles.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import select
@@ -54,37 +55,12 @@ class PilError(PneugenError):
     """The PIL run failed (QEMU died, a timeout, a protocol error)."""
 
 
-@dataclass
-class Hello:
-    version: int
-    sample_rate_hz: int
-    n_pipes: int
-    lvdt_bits: int
-    pressure_bits: int
-    startup_samples: int
-    counter_overhead: int
-    counter_100_nops: int
-    boot_flags: int
-    model_sha256: str
-    generated_sha256: str
-
-
-@dataclass
-class Report:
-    kind: str  # "report" or "watchdog"
-    seq: int
-    f_hat: float
-    quality: float
-    valid: bool
-    pipe: int
-    valves: int
-    state: int
-    faults: int
-    fault_count: int
-    instructions: int
-
-    def fault_names(self) -> list[str]:
-        return P.fault_names(self.faults)
+# the frames as records, their fields from `firmware.protocol` (a report also says its kind:
+# "report" or "watchdog")
+Hello = dataclasses.make_dataclass("Hello", [f for f, _, _ in P.HELLO[1]])
+Report = dataclasses.make_dataclass(
+    "Report", ["kind", *(f for f, _, _ in P.REPORT[1])],
+    namespace={"fault_names": lambda self: P.fault_names(self.faults)})
 
 
 @dataclass

@@ -846,10 +846,11 @@ def startup_counts(rig: Rig, p_gauge: float | None = None, x: float = 0.0,
     """What the firmware sums at power-on (`[firmware] startup_time`): n readings of the
     pressure sensor and the LVDT, as ADC counts, of the rig at rest (default: at its operating
     point, the LVDT at its zero). Returns (pressure_sum, lvdt_sum, n)."""
+    from ..config.timing import Timing
     from ..sim.sensors import lvdt_counts, pressure_counts
 
     s = rig.file.sensors
-    n = n or max(1, int(round(rig.file.firmware.startup_time * rig.estimator.sample_rate)))
+    n = n or Timing.of(rig).startup
     p = rig.static_gauge_pressure if p_gauge is None else p_gauge
     return int(pressure_counts(p, s)) * n, int(lvdt_counts(x, s)) * n, n
 
