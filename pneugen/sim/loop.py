@@ -29,7 +29,7 @@ from ..identify.mass import reading_from_counts, startup_counts
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from .excitation import ExcitationSeries
-from .harness import Harness, harness
+from .harness import REC, Harness, exogenous, harness
 from .plant import AssumptionReport, assumption_monitor, plant
 from .sensors import lvdt_adc, pressure_adc
 
@@ -115,14 +115,6 @@ def config_masks(law: LoopLaw, config):
     return sum(ca.if_else(config == k, float(m), 0.0) for k, m in enumerate(law.valves))
 
 
-def mask_config(law: LoopLaw, mask):
-    """The configuration index of a (symbolic) valve mask (the safe one if none matches)."""
-    out = float(law.safe)
-    for k, m in enumerate(law.valves):
-        out = ca.if_else(mask == m, float(k), out)
-    return out
-
-
 def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bool
                       ) -> tuple[ca.Function, int]:
     """The Python controller behind the counts interface: (state, counts [measured, LVDT,
@@ -181,8 +173,8 @@ def closed_loop_step(hs: Harness, ctl: ca.Function, nctl: int, law: LoopLaw
 
     state = [harness state h, controller state]
     inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
-    outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
-    step start, v_k, the law's health (1 for the paper law))
+    outputs: state_next, the record of sample k (`sim.harness.REC`: x, v, p_s, p_r, C_r at the
+    step start, the acting mask, f_hat, valid, the law's health (1 for the paper law))
     """
     nh = hs.size
     X = ca.SX.sym("state", nh + nctl)
@@ -192,9 +184,7 @@ def closed_loop_step(hs: Harness, ctl: ca.Function, nctl: int, law: LoopLaw
     cs_next, out = ctl(cs, counts, u[5])
     h_next, diag = hs.advance(h, exo, out[0])
     f = ca.Function("pneugen_loop_step", [X, *u],
-                    [ca.vertcat(h_next, cs_next),
-                     ca.vertcat(h[0], h[2], h[3], out[1], out[2], mask_config(law, diag[1]),
-                                diag[0], h[1], out[4])],
+                    [ca.vertcat(h_next, cs_next), ca.vertcat(h[0:4], diag, out[1], out[2], out[4])],
                     ["state", "y0", "yd0", "y1", "yd1", "noise", "f_true"],
                     ["state_next", "out"])
     return f, nh + nctl
@@ -221,8 +211,9 @@ def loop_result(rig: Rig, ex: ExcitationSeries, rec: np.ndarray, mode: str, valv
     """A `LoopResult` from the records of `sim.harness.run_loop` or the C driver (cut where
     the height left its valid range); the acting mask read back as its configuration."""
     m = len(rec)
-    cfg = {v: k for k, v in reversed(list(enumerate(valves)))}
-    pipe = np.array([cfg.get(int(v), safe) for v in rec[:, 5]], int)
+    pipe = np.full(m, safe, int)
+    for k, v in reversed(list(enumerate(valves))):
+        pipe[rec[:, 5] == v] = k
     r = LoopResult(mode=mode, t=ex.t[:m], y=ex.y[:m], x=rec[:, 0], pressures=rec[:, 2:4],
                    C_r=rec[:, 4], pipe=pipe, f_hat=rec[:, 6], valid=rec[:, 7] > 0.5,
                    f_true=ex.f_true[:m], seconds=seconds, v=rec[:, 1], healthy=rec[:, 8] > 0.5)
@@ -247,40 +238,27 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     lw = pc.law
     hs = loop_harness(rig, measured, plant_delay)
     f, nx = closed_loop_step(hs, pc.f, pc.size, lw)
-    n = len(ex.t)
-    out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy
+    exo = exogenous(ex)
+    n = exo.shape[1]
+    rec = np.empty((len(REC), n))
     state = np.concatenate([hs.initial_state(lw.valves[lw.safe]), pc.initial_state()])
-    stopped = None
     blk = _block_function(f, nx, BLOCK)
-    y_next = np.append(ex.y[1:], ex.y[-1])
-    yd_next = np.append(ex.yd[1:], ex.yd[-1])
     ftrue = np.where(np.isfinite(ex.f_true), ex.f_true, np.nan)
     last = n
     for i0 in range(0, n, BLOCK):
         i1 = min(i0 + BLOCK, n)
-        m = i1 - i0
-        F = blk if m == BLOCK else _block_function(f, nx, m)
-        fin, o = F(state, ex.y[None, i0:i1], ex.yd[None, i0:i1], y_next[None, i0:i1],
-                   yd_next[None, i0:i1], ex.noise[None, i0:i1], ftrue[None, i0:i1])
+        F = blk if i1 - i0 == BLOCK else _block_function(f, nx, i1 - i0)
+        fin, o = F(state, *(exo[j, None, i0:i1] for j in range(5)), ftrue[None, i0:i1])
         state = np.array(fin).ravel()
-        out[:, i0:i1] = np.array(o)
+        rec[:, i0:i1] = np.array(o)
         if progress:
             progress(i1 / n)
-        k, msg = height_violation(rig, ex.t[i0:i1], out[0, i0:i1], ex.y[i0:i1])
-        if k is not None:
-            last, stopped = i0 + k, msg
+        if height_violation(rig, ex.t[i0:i1], rec[0, i0:i1], ex.y[i0:i1])[0] is not None:
+            last = i1  # stop at the end of this block (`loop_result` cuts at the sample)
             break
-    x = out[0]
-    xi_all = np.column_stack([out[0], out[7], out[1], out[2]])
-    outs = {"f_hat": out[3], "valid": out[4], "pipe": out[5], "C0": out[6]}
-    sl = slice(0, last)
-    res = LoopResult(mode="oracle" if oracle else "adaptive", t=ex.t[sl], y=ex.y[sl], x=x[sl],
-                     pressures=xi_all[sl, 2:4], C_r=outs["C0"][sl],
-                     pipe=outs["pipe"][sl].astype(int), f_hat=outs["f_hat"][sl],
-                     valid=outs["valid"][sl] > 0.5, f_true=ex.f_true[sl],
-                     seconds=time.perf_counter() - t0, stopped=stopped, v=xi_all[sl, 1],
-                     healthy=out[8, sl] > 0.5)
-    res.assumptions = assumption_monitor(rig, res.t, xi_all[sl], res.y, res.C_r,
+    res = loop_result(rig, ex, rec[:, :last].T, "oracle" if oracle else "adaptive", lw.valves,
+                      lw.safe, time.perf_counter() - t0)
+    res.assumptions = assumption_monitor(rig, res.t, res.states(), res.y, res.C_r,
                                          _diameters(rig, res.pipe))
     return res
 
