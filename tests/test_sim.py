@@ -288,3 +288,23 @@ def test_generic_driver_equals_the_python_fast_path():
         np.testing.assert_array_equal(slow.C_r, fast.C_r)
         np.testing.assert_array_equal(slow.f_hat, fast.f_hat)
         np.testing.assert_array_equal(slow.healthy, fast.healthy)
+
+
+def test_plant_valve_delay_from_scenario_and_cli(tmp_path):
+    """The plant's own valve delay: `[loop] plant_valve_delay` and `--plant-valve-delay` give the
+    same run, and a mismatch changes it; a bad value is one line."""
+    import json
+
+    text = (SCEN / "fig10a.toml").read_text().replace("[loop]\n", "[loop]\nplant_valve_delay = 0.0\n", 1)
+    sc = tmp_path / "mismatch.toml"
+    sc.write_text(text)
+    base = ["simulate", "--modes", "adaptive", "--json"]
+    a = json.loads(run_cli(*base, "--scenario", sc, check=True).stdout)["modes"]["adaptive"]
+    b = json.loads(run_cli(*base, "--scenario", SCEN / "fig10a.toml", "--plant-valve-delay", "0",
+                           check=True).stdout)["modes"]["adaptive"]
+    c = json.loads(run_cli(*base, "--scenario", SCEN / "fig10a.toml", check=True).stdout)
+    assert a == b
+    assert a["switch_times"] != c["modes"]["adaptive"]["switch_times"] or \
+        a["rms_x"] != c["modes"]["adaptive"]["rms_x"]
+    cp = run_cli(*base, "--scenario", SCEN / "fig10a.toml", "--plant-valve-delay", "0.5")
+    assert_one_line_error(cp, "plant valve delay", code=2)
