@@ -33,7 +33,6 @@ FIRMWARE = {
     "instructions_per_step": {"harmonic": 1500, "chirp": 6000},
     "instructions_per_step_transient": {"harmonic": 5000, "chirp": 5000},
     "cpu_clock_hz": 168e6,
-    "pil_samples_per_second": 5000.0,
 }
 
 

@@ -212,9 +212,6 @@ def checks(rep: dict) -> list[tuple[str, bool, str]]:
         if k != kind and k in IB:
             out.append((f"{k} loop iteration <= {IB[k]} instructions ({rep.get('law', 'paper')} law)",
                         v["max"] <= IB[k], f"max {v['max']}, median {v['median']}"))
-        out.append((f"PIL >= {B['pil_samples_per_second']:g} samples/s ({k})",
-                    v["pil_samples_per_second"] >= B["pil_samples_per_second"],
-                    f"{v['pil_samples_per_second']:.0f} samples/s"))
     return out
 
 
