@@ -201,7 +201,7 @@ def test_adaptive_loop_follows_the_oracle_on_a_step(tmp_path, rig):
     run = run_scenario(rig, sc, ["adaptive:paper", "oracle:paper", "adaptive:transient"],
                        progress=False)
     a, o = run.results["adaptive:paper"], run.results["oracle:paper"]
-    delay = rig.file.controller.valve_delay  # the valves act this much after the command
+    delay = rig.file.valves.delay  # the valves act this much after the command
     assert o.switch_times() == [pytest.approx(4.0 + delay, abs=1e-9)]
     assert len(a.switch_times()) == 1 and abs(a.switch_times()[0] - 4.0 - delay) < 0.3
     ra, ro, rt = (run.summary()["modes"][m]["rms_x"]
@@ -267,3 +267,54 @@ def test_eq20_21_predict_the_simulated_transient(rig, name):
     if name == "fig10b":  # the print's two initial conditions miss the pressure state
         rel_p = np.sqrt(np.mean((tr.x_eq20_printed - tr.x_sim) ** 2)) / np.sqrt(np.mean(tr.x_sim ** 2))
         assert rel_p > 10 * rel
+
+
+def test_generic_driver_equals_the_python_fast_path():
+    """harness + the Python controller one sample at a time (sim.harness.run_loop) == the
+    mapaccum loop (sim.loop.run_closed), every sample."""
+    import dataclasses
+
+    from pneugen.identify.mass import startup_rig
+    from pneugen.model.rigfile import load_rig
+    from pneugen.sim.excitation import build_excitation
+    from pneugen.sim.harness import run_loop
+    from pneugen.sim.loop import PythonCounts, loop_harness, loop_result, run_closed
+    from pneugen.sim.scenario import load_scenario
+
+    rig = load_rig()
+    for name in ("fig8", "fig8_lvdt"):
+        sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
+        ex = build_excitation(sc, rig, rig.estimator.sample_rate)
+        n = 3000
+        ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
+                                 f_true=ex.f_true[:n])
+        meas = sc.file.loop.measured
+        fast = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
+        pc = PythonCounts(rig, False, startup_rig(rig), design_rig=rig)
+        rec = run_loop(loop_harness(rig, meas), pc, ex, pc.law.valves[pc.law.safe])
+        slow = loop_result(rig, ex, rec, "generic", pc.law.valves, pc.law.safe, 0.0)
+        np.testing.assert_array_equal(slow.pipe, fast.pipe)
+        np.testing.assert_array_equal(slow.x, fast.x)
+        np.testing.assert_array_equal(slow.C_r, fast.C_r)
+        np.testing.assert_array_equal(slow.f_hat, fast.f_hat)
+        np.testing.assert_array_equal(slow.healthy, fast.healthy)
+
+
+def test_plant_valve_delay_from_scenario_and_cli(tmp_path):
+    """The plant's own valve delay: `[loop] plant_valve_delay` and `--plant-valve-delay` give the
+    same run, and a mismatch changes it; a bad value is one line."""
+    import json
+
+    text = (SCEN / "fig10a.toml").read_text().replace("[loop]\n", "[loop]\nplant_valve_delay = 0.0\n", 1)
+    sc = tmp_path / "mismatch.toml"
+    sc.write_text(text)
+    base = ["simulate", "--modes", "adaptive", "--json"]
+    a = json.loads(run_cli(*base, "--scenario", sc, check=True).stdout)["modes"]["adaptive"]
+    b = json.loads(run_cli(*base, "--scenario", SCEN / "fig10a.toml", "--plant-valve-delay", "0",
+                           check=True).stdout)["modes"]["adaptive"]
+    c = json.loads(run_cli(*base, "--scenario", SCEN / "fig10a.toml", check=True).stdout)
+    assert a == b
+    assert a["switch_times"] != c["modes"]["adaptive"]["switch_times"] or \
+        a["rms_x"] != c["modes"]["adaptive"]["rms_x"]
+    cp = run_cli(*base, "--scenario", SCEN / "fig10a.toml", "--plant-valve-delay", "0.5")
+    assert_one_line_error(cp, "plant valve delay", code=2)

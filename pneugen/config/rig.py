@@ -22,6 +22,7 @@ from .firmware import FirmwareConfig
 from .schema import (at_most, each, identifier, optional_identifier, in_range, nonempty, one_of, param,
                      strictly_increasing, text_line)
 from .sensors import SensorsConfig
+from .valves import ValvesConfig
 
 MAX_PIPES = 8  # the board's valve outputs (firmware/src/hal_stm32f4.c, README "Lab")
 
@@ -133,6 +134,8 @@ class RigFile:
                                      doc="the rig firmware (defaults if absent)")
     sensors: SensorsConfig = param("", default=SensorsConfig(),
                                    doc="LVDT and pressure sensor (defaults if absent)")
+    valves: ValvesConfig = param("", default=ValvesConfig(),
+                                 doc="the valves: delay, travel, all shut allowed (defaults)")
 
     def check(self) -> str | None:
         names = [p.name for p in self.pipe]

@@ -8,7 +8,7 @@ oscillation faster than staying put.
 
 Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_matrices`):
 
-- configurations c: each pipe alone (C_r of the pipe) and, with `allow_closed`, all valves shut
+- configurations c: each pipe alone (C_r of the pipe) and, with `[valves] allow_closed`, all valves shut
   (C_r = 0); per c the scaled state matrix A_c and its exact discretisation Ad_c = exp(A_c dt);
 - the steady forced response to a harmonic excitation w = (y, ydot/omega): xi_ss = Pi_c(omega) w
   with Pi_c = [Re X_c, Im X_c], X_c(i omega) = (i omega I - A_c)^-1 (b_y + i omega b_ydot) (the
@@ -42,9 +42,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
-import scipy.signal as ssig
 
+from ..config.timing import Timing
 from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
@@ -94,12 +93,21 @@ def _split_iw(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array(pr[::-1] or [0.0]), np.array(pim[::-1] or [0.0])
 
 
+def _ss2tf(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Numerators (one per state) and denominator of (sI - A)^-1 b, as scipy.signal.ss2tf with
+    C = I, D = 0 (the same numpy.poly operations, without importing scipy.signal)."""
+    den = np.poly(A)
+    num = np.array([np.poly(A - np.outer(b, np.eye(len(b))[k])) + (0.0 - 1) * den
+                    for k in range(len(b))])
+    return num, den
+
+
 def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float) -> OmegaPoly:
     """The Re/Im polynomials of X(i omega) = (i omega I - A)^-1 (b_y + i omega b_yd), one per
     state of A (state space in any units; `omega` normalised by omega_ref)."""
     n = A.shape[0]
-    num_y, den = ssig.ss2tf(A, B[:, [0]], np.eye(n), np.zeros((n, 1)))
-    num_yd, _ = ssig.ss2tf(A, B[:, [1]], np.eye(n), np.zeros((n, 1)))
+    num_y, den = _ss2tf(A, B[:, 0])
+    num_yd, _ = _ss2tf(A, B[:, 1])
     deg = len(den) - 1
     # in normalised s_n = s / omega_ref: p_k s^k = (p_k omega_ref^k) s_n^k
     pw = omega_ref ** np.arange(deg + 1)[::-1]
@@ -171,18 +179,20 @@ class TransientDesign:
 def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1000.0
            ) -> TransientDesign:
     """The law's matrices for the rig (the controller's rig: the file's, or the start-up mass)."""
+    import scipy.linalg as sla  # heavy: only where the design is built
+
     cfg = cfg or rig.file.controller
     fs = float(sample_rate)
     dt = 1.0 / fs
     configs = [Configuration(p.name, p.restriction, 1 << k) for k, p in enumerate(rig.pipes)]
-    if cfg.allow_closed:
+    if rig.file.valves.allow_closed:
         configs.append(Configuration("closed", 0.0, 0))
     T = np.diag(SCALE)
     Ti = np.diag(1.0 / SCALE)
     omega_ref = math.sqrt(N.value(rig, "omega_tr_sq"))
     Ad, Ed, Eh, P, polys = [], [], [], [], []
-    delay = int(round(cfg.valve_delay * fs))
-    horizon = max(1, int(round(cfg.horizon * fs)))
+    tm = Timing.of(rig, fs, cfg)
+    delay, horizon = tm.valve_delay, tm.horizon
     Q = np.diag([1.0, 0.0, 0.0, 0.0])
     for k, c in enumerate(configs):
         A, B = N.linear_matrices(rig, c.C_r)
@@ -205,11 +215,11 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
     qx, qw = cfg.observer_model_noise, cfg.observer_excitation_noise
     return TransientDesign(
         configs=tuple(configs), n_pipes=len(rig.pipes), dt=dt, delay=delay, horizon=horizon,
-        gap=max(delay, int(round(cfg.min_gap * fs)), 1),
+        gap=tm.min_gap,
         Ad=tuple(Ad), Ed=tuple(Ed), Eh=tuple(Eh), P=tuple(P), polys=tuple(polys),
         row_scale=SCALE / W_SCALE, Qd=np.array([qx, qx, qx, qx, qw, qw]) * dt,
         Rm=np.array([var_x, var_p]), nis_alpha=min(1.0, dt / cfg.observer_nis_time),
-        recover=int(round(cfg.observer_recover_time * fs)),
+        recover=tm.observer_recover,
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
         x_limit=sens.lvdt_range, p_limit=sens.pressure_range)
 
@@ -312,17 +322,36 @@ class TransientLaw:
         """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
         Returns (state_next, configuration index, diagnostics (healthy, nis, J_stay))."""
-        d = self.d
-        L = self.layout
+        z, Pm, g = self._unpack(X)
+        omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
+        zu, Pu, nis_f, healthy_for, healthy = self._update(z, Pm, g, x_meas, p_meas, ref)
+        # ---- 2. the paper's law: the target (and the fallback)
+        pst, target = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
+                                      CasadiOps, [mod2[i] for i in range(mod2.numel())])
+        c1, s1, Pis = self._forced(omega)
+        want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy)
+        cmd_n, prev_n, since_n, tokens_n, applied = self._gate(g, want, target, valid, ready,
+                                                               healthy)
+        zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied)
+        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
+                                since_n, tokens_n, nis_f, healthy_for)
+        return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+
+    def _unpack(self, X):
+        """(observer state z, its covariance P, the named scalars) of the law's state."""
         z = X[0:NZ]
         Pm = ca.SX(NZ, NZ)
         for k, (i, j) in enumerate(_tri_index()):
             Pm[i, j] = X[NZ + k]
             Pm[j, i] = X[NZ + k]
-        g = {name: X[L.index(name)] for name in
+        g = {name: X[self.layout.index(name)] for name in
              ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for")}
-        omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
-        # ---- 1. measurement update (x, p_s deviations from the start-up reading, scaled)
+        return z, Pm, g
+
+    def _update(self, z, Pm, g, x_meas, p_meas, ref):
+        """1. measurement update (x, p_s deviations from the start-up reading, scaled), the
+        innovation filter and the observer's health."""
+        d = self.d
         mx = (x_meas - ref[0]) / SCALE[0]
         mp = (p_meas - ref[1]) / SCALE[2]
         plaus = ca.logic_and(ca.fabs(x_meas - ref[0]) < d.x_limit,
@@ -353,12 +382,12 @@ class TransientLaw:
         healthy = healthy_for >= d.recover
         nis_f = ca.if_else(diverged, 0.0, nis_f)
         Pu = ca.if_else(diverged, ca.diag(ca.DM(P0)), Pu)
-        xi, w = zu[0:4], zu[4:6]
-        # ---- 2. the paper's law: the target (and the fallback)
-        pst, ppipe = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
-                                     CasadiOps, [mod2[i] for i in range(mod2.numel())])
-        target = ppipe
-        # ---- 3. forced responses and rotations
+        return zu, Pu, nis_f, healthy_for, healthy
+
+    def _forced(self, omega):
+        """3. the one-sample rotation (c1, s1) at omega and every configuration's forced
+        response matrix Pi (4 x 2)."""
+        d = self.d
         th = omega * d.dt
         th2 = th * th
         c1 = 1 - th2 / 2 * (1 - th2 / 12 * (1 - th2 / 30))
@@ -370,7 +399,13 @@ class TransientLaw:
             for i, (re, im) in enumerate(rows):
                 Pi[i, 0], Pi[i, 1] = re, im
             Pis.append(Pi)
-        cmd, since = g["cmd"], g["since"]
+        return c1, s1, Pis
+
+    def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy):
+        """The configuration the law wants: the predicted free energy J of every configuration
+        a horizon after a command would act; a move must gain `band` and the noise floor."""
+        d = self.d
+        xi, w = zu[0:4], zu[4:6]
         P_t = _sel_mat(target, d.P, symmetric=True)
         cd, sd = _rot_pow(c1, s1, d.delay)
         ch, sh = _rot_pow(c1, s1, d.delay + d.horizon)
@@ -406,7 +441,13 @@ class TransientLaw:
         want_t = ca.if_else(small, target,
                             ca.if_else(ca.logic_and(gain > self.cfg.band * J_stay, gain > floor),
                                        best, cmd))
-        want = ca.if_else(healthy, want_t, target)
+        return ca.if_else(healthy, want_t, target), J_stay
+
+    def _gate(self, g, want, target, valid, ready, healthy):
+        """Whether the move happens (gap, token bucket, a valid estimate), and the command
+        state after it; `applied`: the configuration acting at the valves."""
+        d = self.d
+        cmd, since = g["cmd"], g["since"]
         tokens = ca.fmin(g["tokens"] + d.token_rate, d.burst)
         # a move away from the target keeps a token to come back with
         need = ca.if_else(want == target, 1.0, 2.0)
@@ -424,7 +465,11 @@ class TransientLaw:
         since_n = ca.if_else(switch, 0.0, ca.fmin(since + 1.0, 1e9))
         tokens_n = ca.if_else(switch, tokens - 1.0, tokens)
         applied = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
-        # ---- 4. observer prediction to the next sample under the configuration that acts
+        return cmd_n, prev_n, since_n, tokens_n, applied
+
+    def _predict(self, zu, Pu, Pis, c1, s1, applied):
+        """4. observer prediction to the next sample under the configuration that acts."""
+        d = self.d
         Pi_a = _sel(applied, Pis)
         Ad_a = _sel_mat(applied, d.Ad)
         R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
@@ -432,9 +477,7 @@ class TransientLaw:
         F = ca.vertcat(ca.horzcat(Ad_a, G), ca.horzcat(ca.SX(2, 4), R))
         zp = ca.mtimes(F, zu)
         Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd))
-        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
-                                since_n, tokens_n, nis_f, healthy_for)
-        return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+        return zp, Pp
 
     def step_function(self, name: str = "pneugen_transient_step") -> ca.Function:
         """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready) -> (state_next, config,

@@ -244,7 +244,7 @@ def _laws(doc, rig: Rig, log) -> dict:
     """Every law against every passive pipe and C_r,opt (`bench.laws`, without the delay sweep)."""
     log("report: valve laws (5 scenarios x 2 dampings)")
     rows = compare(rig)
-    doc.p(f"Estimator-driven, valves with a {rig.file.controller.valve_delay * 1e3:g} ms delay; "
+    doc.p(f"Estimator-driven, valves with a {rig.file.valves.delay * 1e3:g} ms delay; "
           "x after each scenario's settle time; zeta: structural damping of the soft "
           "configuration, stated in the controller's model. The valve-delay sweep and its plot: "
           "`pneugen bench laws`; the law: docs/laws.md.")
