@@ -268,6 +268,16 @@ def cmd_bench_laws(args) -> int:
     return 0
 
 
+def cmd_bench_fuzz(args) -> int:
+    from .codegen.fuzz import fuzz_all
+
+    rig = _load(args)
+    print(f"fuzzing the generated C and the C API (ASan + UBSan), {args.steps:,d} steps per "
+          f"estimator kind and law, seed {args.seed}:", flush=True)
+    fuzz_all(rig, args.steps, args.seed, log=lambda line: print("  " + line, flush=True))
+    return 0
+
+
 def cmd_bench_longrun(args) -> int:
     from .bench.longrun import format_result, run
 
@@ -518,6 +528,13 @@ def _parser_bench(sub) -> None:
     _bench_out_arg(b)
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(run=cmd_bench_longrun)
+
+    b = bsub.add_parser("fuzz", help="hostile inputs through the generated C under ASan/UBSan")
+    _model_arg(b)
+    b.add_argument("--steps", type=_number(1, 10**9, int), default=10_000_000,
+                   help="steps per estimator kind and law")
+    b.add_argument("--seed", type=_number(0, 2**32 - 1, int), default=1)
+    b.set_defaults(run=cmd_bench_fuzz)
 
 
 def _parser_firmware(sub) -> None:

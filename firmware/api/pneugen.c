@@ -111,17 +111,29 @@ int pneugen_init(casadi_real p_gauge, casadi_real z, pneugen_init_t *info) {
 /* counts are offset from mid-scale (0 m) in integers first: subtracting the range in float
  * after the multiplication would cancel 0.05 m against 0.05 m and leave an error of one ulp of
  * 0.05 m (4e-9 m, 1e-6 of a 3 mm signal) */
+#define LVDT_TOP ((int32_t)((1L << PNEUGEN_LVDT_BITS) - 1))
+#define PRESSURE_TOP ((int32_t)((1L << PNEUGEN_PRESSURE_BITS) - 1))
+#define WIDEST_BITS (PNEUGEN_LVDT_BITS > PNEUGEN_PRESSURE_BITS ? PNEUGEN_LVDT_BITS : PNEUGEN_PRESSURE_BITS)
+#define MAX_READINGS ((int32_t)((1L << 24) >> WIDEST_BITS)) /* n * 2^bits < 2^24: exact in float */
+
+/* a count outside the ADC's range is no reading (NaN); inside it, the integer offset cannot
+ * overflow */
 casadi_real pneugen_lvdt_from_counts(int32_t counts) {
+  if (counts < 0 || counts > LVDT_TOP) return (casadi_real)NAN;
   return (casadi_real)(counts - PNEUGEN_LVDT_ZERO_COUNTS) * PNEUGEN_LVDT_LSB;
 }
 
 casadi_real pneugen_pressure_from_counts(int32_t counts) {
+  if (counts < 0 || counts > PRESSURE_TOP) return (casadi_real)NAN;
   return (casadi_real)counts * PNEUGEN_PRESSURE_LSB;
 }
 
 int pneugen_init_counts(int32_t pressure_sum, int32_t lvdt_sum, int32_t n, pneugen_init_t *info) {
   casadi_real inv_n, p, x;
-  if (n < 1) n = 1;
+  /* sums that n readings cannot give are an implausible reading (no int32 overflow below) */
+  if (n < 1 || n > MAX_READINGS || pressure_sum < 0 || lvdt_sum < 0 ||
+      pressure_sum > n * PRESSURE_TOP || lvdt_sum > n * LVDT_TOP)
+    return pneugen_init((casadi_real)NAN, (casadi_real)NAN, info);
   inv_n = (casadi_real)1 / (casadi_real)n;
   p = (casadi_real)pressure_sum * inv_n * PNEUGEN_PRESSURE_LSB;
   x = (casadi_real)(lvdt_sum - n * PNEUGEN_LVDT_ZERO_COUNTS) * inv_n * PNEUGEN_LVDT_LSB;

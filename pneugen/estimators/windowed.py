@@ -175,7 +175,8 @@ class WindowedEstimator:
         noise_floor = self._noise_gain * noise * n1
         ok = ops.land(ops.land(c["active"] > 0.5, n1 >= cfg.min_window * fs),
                       ops.land(ops.land(f >= cfg.f_min, f <= cfg.f_max), energy > noise_floor))
-        q = 1.0 - rho * (1.0 / cfg.consistency_max)
+        # in [0, 1] (rounding can make rho slightly negative); q < 0 has no weight anyway
+        q = ops.fmin(ops.fmax(1.0 - rho * (1.0 / cfg.consistency_max), 0.0), 1.0)
         # soft gates: the weight ramps in as rho falls below consistency_max (full at half of it)
         # and as the window grows past min_periods (full at 1.5x), so that a rounding difference
         # (float32 against double) moves the output a little instead of flipping a window in/out
