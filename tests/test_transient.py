@@ -198,7 +198,7 @@ def test_unknown_laws_and_options_are_refused(rig):
         expand_modes(rig, sc, ["adaptive:fuzzy"])
     with pytest.raises(ModelFileError, match="law"):
         rig.with_controller(law="fuzzy")
-    with pytest.raises(TypeError):
+    with pytest.raises(ModelFileError, match=r"\[controller\] horizn = 0.1: unknown key"):
         rig.with_controller(horizn=0.1)
     text = open(MODEL).read().replace('law = "transient"', 'law = "fuzzy"', 1)
     with pytest.raises(ModelFileError, match="law"):

@@ -71,6 +71,9 @@ def read_image(elf: Path) -> ImageInfo:
     data = read_input(elf, MAX_IMAGE_BYTES, "firmware image", ImageError)
     try:
         e = ELFFile(io.BytesIO(data))
+    except (ELFError, struct.error, ValueError) as exc:
+        raise ImageError(f"{elf}: not an ELF file ({str(exc)[:80]})") from None
+    try:
         return _structure(e, elf)
     except ImageError:
         raise
