@@ -217,7 +217,8 @@ def cmd_simulate(args) -> int:
         from .codegen.sil import CController
 
         ctl = CController(rig if damping is None else _with_damping(rig, damping), "float")
-    run = run_scenario(rig, sc, modes, damping, progress=not args.json, c_controller=ctl)
+    run = run_scenario(rig, sc, modes, damping, progress=not args.json, c_controller=ctl,
+                       plant_valve_delay=args.plant_valve_delay)
     paths = write_outputs(run, Path(args.out)) if args.out else {}
     if args.json:
         from .sim.run import summary_json
@@ -267,6 +268,16 @@ def cmd_bench_laws(args) -> int:
     return 0
 
 
+def cmd_bench_fuzz(args) -> int:
+    from .codegen.fuzz import fuzz_all
+
+    rig = _load(args)
+    print(f"fuzzing the generated C and the C API (ASan + UBSan), {args.steps:,d} steps per "
+          f"estimator kind and law, seed {args.seed}:", flush=True)
+    fuzz_all(rig, args.steps, args.seed, log=lambda line: print("  " + line, flush=True))
+    return 0
+
+
 def cmd_bench_longrun(args) -> int:
     from .bench.longrun import format_result, run
 
@@ -312,7 +323,7 @@ def cmd_firmware_report(args) -> int:
 
 
 def cmd_pil(args) -> int:
-    from .firmware.build import BUILD
+    from .firmware.build import pil_image
     from .firmware.pil import run_pil
     from .sim.excitation import build_excitation
     from .sim.run import ScenarioRun, summary_json
@@ -322,7 +333,7 @@ def cmd_pil(args) -> int:
 
     rig = _load(args)
     sc = load_scenario(args.scenario)
-    elf = Path(args.elf) if args.elf else BUILD / "pneugen-pil.elf"
+    elf = Path(args.elf) if args.elf else pil_image(rig)
     fs = rig.estimator.sample_rate
     ex = build_excitation(sc, rig, fs)
     pr = run_pil(rig, ex, sc.file.loop.measured, elf)
@@ -330,9 +341,7 @@ def cmd_pil(args) -> int:
     from .model import numeric as N
 
     ctl = SwitchingController(rig, sample_rate=fs)
-    want = None
-    if np.any(np.isfinite(ex.f_true)):
-        want = np.array([ctl.best_pipe(f) if np.isfinite(f) else -1 for f in ex.f_true])
+    want = ctl.best_pipes(ex.f_true) if np.any(np.isfinite(ex.f_true)) else None
     pr.result.mode = "adaptive"
     run = ScenarioRun(rig, sc, ex, {"adaptive": pr.result}, want,
                       math.sqrt(N.value(rig, "omega_tr_sq")) / (2 * math.pi),
@@ -473,6 +482,7 @@ def _parser_simulate(sub) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--controller", choices=["python", "c"], default="python",
                    help="run the adaptive mode on the generated float C (SIL) or in Python")
+    p.add_argument("--plant-valve-delay", type=float, default=None, metavar="S", help="the plant's valve delay (default: the scenario's, else the model file's)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--damping", type=_number(0, 1e5, unit="N s/m"), default=None,
                    metavar="N_S_PER_M",
@@ -518,6 +528,13 @@ def _parser_bench(sub) -> None:
     _bench_out_arg(b)
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(run=cmd_bench_longrun)
+
+    b = bsub.add_parser("fuzz", help="hostile inputs through the generated C under ASan/UBSan")
+    _model_arg(b)
+    b.add_argument("--steps", type=_number(1, 10**9, int), default=10_000_000,
+                   help="steps per estimator kind and law")
+    b.add_argument("--seed", type=_number(0, 2**32 - 1, int), default=1)
+    b.set_defaults(run=cmd_bench_fuzz)
 
 
 def _parser_firmware(sub) -> None:

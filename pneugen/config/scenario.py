@@ -109,6 +109,9 @@ class Loop:
     sample_rate: float = param("Hz", loop_rate, default=0.0,
                                doc="the loop's sample rate this scenario was made for "
                                    "(0: the model file's [estimator] sample_rate)")
+    plant_valve_delay: float | None = param("s", in_range(0.0, 0.1), default=None,
+                                            doc="the plant's true valve delay (absent: the "
+                                                "model file's [valves] delay, the controller's)")
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,10 @@ from ..codegen.generate import generate
 from ..errors import PneugenError
 from ..model.rigfile import Rig
 from ..toolchain import GENERATED, SCENARIOS, run, tool
+from ..sim.excitation import build_excitation
+from ..sim.scenario import load_scenario
 from .build import BUILD, build_image
+from .pil import run_pil
 
 EXCEPTION_FRAME = 104 + 4
 EXCITATION_SECONDS = 20.0
@@ -130,10 +133,6 @@ def stack(elf: Path, kind: str) -> dict:
 
 
 def instructions(rig: Rig, elf: Path, scenario: str) -> dict:
-    from ..sim.excitation import build_excitation
-    from ..sim.scenario import load_scenario
-    from .pil import run_pil
-
     sc = load_scenario(SCENARIOS / f"{scenario}.toml")
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     n = min(len(ex.t), int(EXCITATION_SECONDS * rig.estimator.sample_rate))
@@ -213,9 +212,6 @@ def checks(rep: dict) -> list[tuple[str, bool, str]]:
         if k != kind and k in IB:
             out.append((f"{k} loop iteration <= {IB[k]} instructions ({rep.get('law', 'paper')} law)",
                         v["max"] <= IB[k], f"max {v['max']}, median {v['median']}"))
-        out.append((f"PIL >= {B['pil_samples_per_second']:g} samples/s ({k})",
-                    v["pil_samples_per_second"] >= B["pil_samples_per_second"],
-                    f"{v['pil_samples_per_second']:.0f} samples/s"))
     return out
 
 

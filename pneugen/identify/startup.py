@@ -3,8 +3,9 @@ power-on, the static reading (p, z) from them, and the rig the controller knows 
 
 from __future__ import annotations
 
+from ..config.timing import Timing
 from ..model.rigfile import Rig
-from ..model.sensors import lvdt_counts, pressure_counts
+from ..model.sensors import lvdt_adc, lvdt_counts, pressure_adc, pressure_counts
 from .static_reading import identify
 
 
@@ -14,7 +15,7 @@ def startup_counts(rig: Rig, p_gauge: float | None = None, x: float = 0.0,
     pressure sensor and the LVDT, as ADC counts, of the rig at rest (default: at its operating
     point, the LVDT at its zero). Returns (pressure_sum, lvdt_sum, n)."""
     s = rig.file.sensors
-    n = n or max(1, int(round(rig.file.firmware.startup_time * rig.estimator.sample_rate)))
+    n = n or Timing.of(rig).startup
     p = rig.static_gauge_pressure if p_gauge is None else p_gauge
     return int(pressure_counts(p, s)) * n, int(lvdt_counts(x, s)) * n, n
 
@@ -22,9 +23,9 @@ def startup_counts(rig: Rig, p_gauge: float | None = None, x: float = 0.0,
 def reading_from_counts(rig: Rig, pressure_sum: int, lvdt_sum: int, n: int) -> tuple[float, float]:
     """(p_gauge, z) from summed counts, as the firmware's `pneugen_init_counts` computes them
     (here in double): height = z0 + the LVDT's displacement."""
-    s = rig.file.sensors
-    p = pressure_sum / n * (s.pressure_range / 2**s.pressure_bits)
-    x = (lvdt_sum - n * 2 ** (s.lvdt_bits - 1)) / n * (2 * s.lvdt_range / 2**s.lvdt_bits)
+    pa, la = pressure_adc(rig.file.sensors), lvdt_adc(rig.file.sensors)
+    p = (pressure_sum - n * pa.zero) / n * pa.lsb
+    x = (lvdt_sum - n * la.zero) / n * la.lsb
     return p, rig.z0 + x
 
 
