@@ -75,6 +75,15 @@ class AirSpringTable:
                                        doc="kappa = dV_s/dz at z0")
     damping: float = param("N s/m", in_range(0, 1e5), default=0.0,
                            doc="structural damping of the bellows (0 = the paper's model)")
+    friction: float = param("N", in_range(0, 1e4), default=0.0,
+                            doc="F_c: Coulomb friction of bellows and guides, F_c tanh(z'/v_eps)")
+    friction_velocity: float = param("m/s", in_range(1e-5, 1), default=1e-3,
+                                     doc="v_eps: velocity over which the friction turns over")
+    stop_stiffness: float = param("N/m", in_range(0, 1e8), default=0.0,
+                                  doc="bump stops at height_min/height_max (0: none, a run stops "
+                                      "when the height leaves the range)")
+    stop_damping: float = param("N s/m", in_range(0, 1e5), default=0.0,
+                                doc="damping of the bump stops while in contact")
     height_min: float | None = param("m", in_range(1e-3, 2), default=None,
                                      doc="lowest valid z (z0 - 25 mm)")
     height_max: float | None = param("m", in_range(1e-3, 2), default=None,

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..symbolic import sympy_to_casadi
 from . import symbols as S
+from .bellows import bellows_force_ca, has_bellows
 from .derivation import derive
 from .flow import R_AIR
 from .nonlinear import flow_term, nonlinear_model
@@ -34,7 +35,7 @@ def plant_expressions(rig: Rig):
     memo: dict = {}
     rhs = ca.vertcat(*[sympy_to_casadi(e, mapping, memo) for e in nl.rhs])
     force = sympy_to_casadi(nl.force, mapping, memo)
-    return xi, u, cr, rhs, force
+    return (xi, u, cr, *_with_bellows(rig, xi, u, rhs, force))
 
 
 def connection_flows(rig: Rig, p_r, p_s) -> list:
@@ -66,7 +67,16 @@ def physical_plant_expressions(rig: Rig):
     memo: dict = {}
     rhs = ca.vertcat(*[sympy_to_casadi(e, mapping, memo) for e in nl.rhs])
     force = sympy_to_casadi(nl.force, mapping, memo)
-    return xi, u, w, rhs, force
+    return (xi, u, w, *_with_bellows(rig, xi, u, rhs, force))
+
+
+def _with_bellows(rig: Rig, xi, u, rhs, force):
+    """(rhs, force) with the friction and end-stop force f_b (`model.bellows`) added when the
+    rig has any (else unchanged: the paper's model, bit for bit)."""
+    if not has_bellows(rig):
+        return rhs, force
+    fb = bellows_force_ca(rig, rig.z0 + xi[0] - u[0], xi[1] - u[1])
+    return ca.vertcat(rhs[0], rhs[1] + fb / rig.M, rhs[2], rhs[3]), force + fb
 
 
 def plant_function(rig: Rig) -> ca.Function:

@@ -27,6 +27,7 @@ from ..control.laws import LoopLaw, loop_law
 from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..identify.mass import reading_from_counts, startup_counts
 from ..model import numeric as N
+from ..model.bellows import time_on_stops
 from ..model.rigfile import Rig
 from .excitation import ExcitationSeries
 from .harness import REC, Harness, exogenous, harness
@@ -54,6 +55,7 @@ class LoopResult:
     notes: list = field(default_factory=list)
     v: np.ndarray | None = None  # sprung-mass velocity, m/s
     healthy: np.ndarray | None = None  # transient law: the observer is trusted (per sample)
+    stop_time: float = 0.0  # s with the height outside the valid range (on a bump stop)
 
     def states(self) -> np.ndarray:
         """(n, 4): x, v, p_s, p_r."""
@@ -80,15 +82,18 @@ class LoopResult:
                 "peak_x": float(np.max(np.abs(x))) if x.size else float("nan"),
                 "switches": len(self.switch_times()), "switch_times": self.switch_times(),
                 "wrong_side_time": self.wrong_side_time(want),
-                "stopped": self.stopped, "seconds": self.seconds}
+                "stopped": self.stopped, "stop_time": self.stop_time, "seconds": self.seconds}
 
 
 def height_violation(rig: Rig, t, x, y) -> tuple[int | None, str | None]:
     """The first sample whose air-spring height z = z0 + x - y leaves the valid range of
-    A_s(z), V_s(z), and the message the loop stops with (None, None when it never does)."""
+    A_s(z), V_s(z), and the message the loop stops with (None, None when it never does). With
+    bump stops ([air_spring] stop_stiffness > 0) only a non-finite height stops the run."""
     ch = rig.characteristic
     z = rig.z0 + np.asarray(x) - np.asarray(y)
-    bad = (z < ch.z_min) | (z > ch.z_max) | ~np.isfinite(z)
+    bad = ~np.isfinite(z)
+    if rig.file.air_spring.stop_stiffness <= 0:  # bump stops: the run goes on (time_on_stops)
+        bad = bad | (z < ch.z_min) | (z > ch.z_max)
     if not np.any(bad):
         return None, None
     k = int(np.argmax(bad))
@@ -107,6 +112,7 @@ def truncate_at_height_limit(rig: Rig, r: "LoopResult") -> "LoopResult":
             if v is not None:
                 setattr(r, name, v[:k])
         r.pressures = r.pressures[:k]
+    r.stop_time = time_on_stops(rig, r.t, r.x, r.y)
     return r
 
 
@@ -307,6 +313,7 @@ def run_fixed(rig: Rig, ex: ExcitationSeries, C_r: np.ndarray, pipe: np.ndarray,
                    seconds=time.perf_counter() - t0, stopped=stopped, v=xi[sl, 1])
     r.assumptions = assumption_monitor(rig, r.t, xi[sl], r.y, r.C_r, _diameters(rig, r.pipe),
                                        r.pipe)
+    r.stop_time = time_on_stops(rig, r.t, r.x, r.y)
     return r
 
 

@@ -194,9 +194,10 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
 def summary_json(run: ScenarioRun) -> dict:
     """What `pneugen simulate --json` prints (and `pneugen pil --json`, with more keys)."""
     s = run.summary()
-    return {"modes": {m: {k: d[k] for k in ("rms_x", "peak_x", "switches", "switch_times",
-                                            "wrong_side_time")}
-                      for m, d in s["modes"].items()},
+    keys = ("rms_x", "peak_x", "switches", "switch_times", "wrong_side_time")
+    if run.rig.file.air_spring.stop_stiffness > 0:  # bump stops: the time spent on them
+        keys = keys + ("stop_time",)
+    return {"modes": {m: {k: d[k] for k in keys} for m, d in s["modes"].items()},
             "scenario": s["scenario"], "damping": s["damping"], "f_tr": s["f_tr"],
             "stopped": {m: d["stopped"] for m, d in s["modes"].items() if d["stopped"]},
             "assumptions": {m: d["assumptions"] for m, d in s["modes"].items()
