@@ -415,7 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="pneugen", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_parser_formulas, _parser_transmissibility, _parser_verify_model,
-                _parser_estimate, _parser_generate, _parser_simulate, _parser_bench,
+                _parser_estimate, _parser_generate, _parser_simulate, _parser_calibrate,
+                _parser_replay, _parser_bench,
                 _parser_firmware, _parser_pil, _parser_flash, _parser_report, _parser_all):
         add(sub)
     return ap
@@ -469,6 +470,93 @@ def _parser_generate(sub) -> None:
     p.add_argument("--check", action="store_true",
                    help="regenerate into a temporary folder; exit 1 with a diff if DIR is stale")
     p.set_defaults(run=cmd_generate)
+
+
+def _parser_calibrate(sub) -> None:
+    p = sub.add_parser("calibrate", help="fit connection, damping, friction to a rig recording")
+    _model_arg(p)
+    p.add_argument("--recording", required=True, metavar="R.csv",
+                   help="columns t,y,x,p_s,valves (s, m, m, Pa gauge, bitmask of open pipes)")
+    p.add_argument("--out", required=True, metavar="M2.toml", help="the fitted model file")
+    p.add_argument("--fit", default=None, metavar="K1,K2",
+                   help="keys to fit (default: each pipe's valve_C and length, damping)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(run=cmd_calibrate)
+
+
+def _parser_replay(sub) -> None:
+    p = sub.add_parser("replay", help="simulate a recording's input and valves, compare")
+    _model_arg(p)
+    p.add_argument("--recording", required=True, metavar="R.csv", help="as for calibrate")
+    p.add_argument("--plot", default=None, metavar="F.png", help="measured vs simulated")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(run=cmd_replay)
+
+
+def cmd_calibrate(args) -> int:
+    from .identify.calibrate import calibrate, check_keys, fitted_model_text
+    from .identify.recording import read_recording
+    from .util import write_text
+
+    rig = _load(args)
+    check_output(args.out, "--out", args.recording, args.model)
+    keys = None if args.fit is None else [k.strip() for k in args.fit.split(",")]
+    if keys is not None:
+        check_keys(rig, keys)
+    rec = read_recording(args.recording, len(rig.pipes))
+    fit = calibrate(rig, rec, keys)
+    src = Path(rig.source).read_text(encoding="utf-8")
+    write_text(Path(args.out), fitted_model_text(src, fit.values))
+    if args.json:
+        print(json.dumps(fit.to_json(), indent=2))
+    else:
+        for k, v in fit.values.items():
+            print(f"{k:20s} {v:.5g} +- {fit.stderr[k]:.2g}   (start {fit.start[k]:.5g})")
+        print(f"residual rms: x {fit.residual_rms['x']:.3g} m, p_s {fit.residual_rms['p_s']:.3g} Pa;"
+              f" {fit.iterations} iterations, {fit.seconds:.1f} s -> {args.out}")
+    return 0
+
+
+def cmd_replay(args) -> int:
+    from .identify.recording import read_recording
+    from .identify.replay import replay
+
+    rig = _load(args)
+    rec = read_recording(args.recording, len(rig.pipes))
+    if args.plot:
+        check_output(args.plot, "--plot", args.recording, args.model)
+    r = replay(rig, rec)
+    if args.plot:
+        _replay_plot(rec, r, args.plot)
+    d = r.to_json()
+    if args.json:
+        print(json.dumps(d, indent=2))
+    else:
+        print(f"x: rms {d['rms_x']:.3g} m, error {d['rms_error_x']:.3g} m "
+              f"({100 * d['relative_error_x']:.1f} %); p_s: error {d['rms_error_p_s']:.3g} Pa "
+              f"({100 * d['relative_error_p_s']:.1f} % of its rms about the mean)")
+    return 0
+
+
+def _replay_plot(rec, r, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .util import save_figure
+
+    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(9, 5))
+    ax[0].plot(rec.t, rec.x * 1e3, lw=0.6, label="recorded")
+    ax[0].plot(r.t, r.x * 1e3, lw=0.6, label="model")
+    ax[0].set_ylabel("x (mm)")
+    ax[0].legend()
+    ax[1].plot(rec.t, rec.p_s / 1e5, lw=0.6)
+    ax[1].plot(r.t, r.p_s / 1e5, lw=0.6)
+    ax[1].set_ylabel("p_s gauge (bar)")
+    ax[1].set_xlabel("t (s)")
+    save_figure(fig, Path(path))
+    plt.close(fig)
 
 
 def _parser_simulate(sub) -> None:

@@ -42,10 +42,12 @@ def has_bellows(rig) -> bool:
     return a.friction > 0 or a.stop_stiffness > 0
 
 
-def bellows_force_ca(rig, height, height_rate):
-    """f_b of the rig (CasADi) at the air-spring height and its rate."""
+def bellows_force_ca(rig, height, height_rate, friction=None):
+    """f_b of the rig (CasADi) at the air-spring height and its rate (friction: F_c instead of
+    the file's, e.g. a symbol to calibrate)."""
     a, ch = rig.file.air_spring, rig.characteristic
-    mp = {z: height, zd: height_rate, F_c: a.friction, v_eps: a.friction_velocity,
+    F = a.friction if friction is None else friction
+    mp = {z: height, zd: height_rate, F_c: F, v_eps: a.friction_velocity,
           k_stop: a.stop_stiffness, c_stop: a.stop_damping, z_min: ch.z_min, z_max: ch.z_max}
     return sympy_to_casadi(bellows_force(), mp)
 

@@ -11,6 +11,8 @@ mdot_j(p_r, p_s) + w_extra/2 (p_r^2 - p_s^2) (the extra term carries C_r,opt).
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 
@@ -38,44 +40,56 @@ def plant_expressions(rig: Rig):
     return (xi, u, cr, *_with_bellows(rig, xi, u, rhs, force))
 
 
-def connection_flows(rig: Rig, p_r, p_s) -> list:
-    """R T mdot of each pipe from reservoir to spring, fully open (CasADi; Eq. 2 for laminar)."""
+def connection_flows(rig: Rig, p_r, p_s, theta: dict | None = None) -> list:
+    """R T mdot of each pipe from reservoir to spring, fully open (CasADi; Eq. 2 for laminar).
+    theta: values (or CasADi symbols) replacing "<pipe>.restriction" (laminar), "<pipe>.<key>"
+    of a physical pipe (e.g. valve_C, length), for calibration."""
     r = rig.file.rig
     RT = R_AIR * r.temperature
     p0 = rig.gas_datum
+    theta = theta or {}
     out = []
     for p in rig.pipes:
+        mine = {k.split(".", 1)[1]: v for k, v in theta.items() if k.startswith(p.name + ".")}
         if p.connection is None:
-            out.append(p.restriction / 2 * ((p_r - p0) ** 2 - (p_s - p0) ** 2))
+            C_r = mine.get("restriction", p.restriction)
+            out.append(C_r / 2 * ((p_r - p0) ** 2 - (p_s - p0) ** 2))
         else:
-            out.append(RT * p.connection.mass_flow(p_r, p_s, RT, r.air_viscosity))
+            conn = dataclasses.replace(p.connection, **mine)
+            out.append(RT * conn.mass_flow(p_r, p_s, RT, r.air_viscosity))
     return out
 
 
-def physical_plant_expressions(rig: Rig):
-    """(xi, u, w, rhs, force): Eq. (1) with Q = sum_j w_j Q_j + w_extra Eq. (2) (module doc)."""
+PLANT_KEYS = {"damping": S.c_s, "polytropic_exponent": S.n}  # theta keys of the symbolic model
+
+
+def physical_plant_expressions(rig: Rig, theta: dict | None = None):
+    """(xi, u, w, rhs, force): Eq. (1) with Q = sum_j w_j Q_j + w_extra Eq. (2) (module doc).
+    theta: overrides for calibration (`connection_flows`, PLANT_KEYS, "friction")."""
+    theta = theta or {}
     ch = rig.characteristic
     nl = nonlinear_model(flow=S.Q).with_characteristic(ch.area(), ch.volume())
     npipe = len(rig.pipes)
     xi, u, w = ca.SX.sym("xi", 4), ca.SX.sym("u", 2), ca.SX.sym("w", npipe + 1)
-    flows = connection_flows(rig, xi[3], xi[2])
+    flows = connection_flows(rig, xi[3], xi[2], theta)
     Q = sum(w[j] * flows[j] for j in range(npipe))
     Q = Q + flow_term(w[npipe], xi[3], xi[2], rig.gas_datum)
     mapping = {sym: float(val) for sym, val in rig.values().items() if sym != S.C_r}
+    mapping.update({sym: theta[k] for k, sym in PLANT_KEYS.items() if k in theta})
     mapping.update({S.x: xi[0], S.v: xi[1], S.p_s: xi[2], S.p_r: xi[3], S.y: u[0], S.ydot: u[1],
                     S.Q: Q})
     memo: dict = {}
     rhs = ca.vertcat(*[sympy_to_casadi(e, mapping, memo) for e in nl.rhs])
     force = sympy_to_casadi(nl.force, mapping, memo)
-    return (xi, u, w, *_with_bellows(rig, xi, u, rhs, force))
+    return (xi, u, w, *_with_bellows(rig, xi, u, rhs, force, theta.get("friction")))
 
 
-def _with_bellows(rig: Rig, xi, u, rhs, force):
+def _with_bellows(rig: Rig, xi, u, rhs, force, friction=None):
     """(rhs, force) with the friction and end-stop force f_b (`model.bellows`) added when the
-    rig has any (else unchanged: the paper's model, bit for bit)."""
-    if not has_bellows(rig):
+    rig has any or a friction is given (else unchanged: the paper's model, bit for bit)."""
+    if not has_bellows(rig) and friction is None:
         return rhs, force
-    fb = bellows_force_ca(rig, rig.z0 + xi[0] - u[0], xi[1] - u[1])
+    fb = bellows_force_ca(rig, rig.z0 + xi[0] - u[0], xi[1] - u[1], friction)
     return ca.vertcat(rhs[0], rhs[1] + fb / rig.M, rhs[2], rhs[3]), force + fb
 
 

@@ -1,0 +1,84 @@
+"""Calibration benchmark: synthetic recordings from a rig whose parameters the fit does not know,
+fitted on one (60 s at 1 kHz with valve switches) and replayed on another (other excitation,
+other switch times); the laminar model's replay for comparison. Prints the numbers, writes the
+recordings, the fitted model file and a JSON report.
+
+    python -m pneugen.bench.calibrate [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..identify.calibrate import calibrate, fitted_model_text
+from ..identify.recording import synthesize, write_recording
+from ..identify.replay import replay
+from ..model.rigfile import DEFAULT_MODEL, load_rig, parse_rig
+from ..util import write_text
+
+PHYSICAL = DEFAULT_MODEL.parent / "nieto2011_physical.toml"
+# the "rig" the recordings come from: every fitted parameter off the model file's value
+TRUTH = {"narrow.valve_C": 3.25e-9, "wide.valve_C": 4.5e-8, "narrow.length": 0.625,
+         "wide.length": 0.444, "damping": 120.0}
+
+
+def excitation(seed: int, T: float = 60.0, fs: float = 1000.0, n_switch: int = 10):
+    """A sum of six random tones (1-5 Hz, ~1 mm in all, 1 s fade-in) and random switches."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(T * fs) + 1) / fs
+    fr, ph = rng.uniform(1.0, 5.0, 6), rng.uniform(0, 2 * np.pi, 6)
+    amp = 1.0e-3 / np.sqrt(6) * rng.uniform(0.5, 1.5, 6)
+    ramp = np.clip(t, 0, 1) ** 2 * (3 - 2 * np.clip(t, 0, 1))
+    y = ramp * sum(a * np.sin(2 * np.pi * f * t + p) for a, f, p in zip(amp, fr, ph))
+    mask = np.ones(len(t), int)
+    for k, s in enumerate(np.sort(rng.uniform(2, T - 1, n_switch))):
+        mask[t >= s] = 2 if k % 2 == 0 else 1
+    return t, y, np.gradient(y, 1 / fs), mask
+
+
+def run(out: Path) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    text = PHYSICAL.read_text()
+    truth = parse_rig(fitted_model_text(text, TRUTH))
+    recs = {}
+    for name, seed in (("fit", 1), ("replay", 2)):
+        t, y, yd, m = excitation(seed)
+        recs[name] = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed)
+        write_recording(out / f"recording_{name}.csv", recs[name])
+    fit = calibrate(load_rig(PHYSICAL), recs["fit"])
+    fitted = out / "fitted.toml"
+    write_text(fitted, fitted_model_text(text, fit.values))
+    rep = {"fitted": replay(load_rig(fitted), recs["replay"]).to_json(),
+           "start (model file)": replay(load_rig(PHYSICAL), recs["replay"]).to_json(),
+           "laminar (paper)": replay(load_rig(DEFAULT_MODEL), recs["replay"]).to_json()}
+    report = {"truth": TRUTH, "fit": fit.to_json(), "replay": rep}
+    write_text(out / "calibrate.json", json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pneugen.bench.calibrate")
+    ap.add_argument("--out", default="build/bench-calibrate")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    r = run(Path(a.out))
+    f = r["fit"]
+    print(f"fit: {f['seconds']:.1f} s, {f['iterations']} iterations, {f['windows']} windows")
+    for k, v in f["parameters"].items():
+        print(f"  {k:16s} {v:.4g} +- {f['standard_errors'][k]:.2g}  (truth {r['truth'][k]:.4g}, "
+              f"start {f['start'][k]:.4g})")
+    for name, d in r["replay"].items():
+        print(f"replay {name:20s} x: {100 * d['relative_error_x']:.1f} % of rms, p_s: "
+              f"{100 * d['relative_error_p_s']:.1f} % of rms")
+    print(f"total {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""Rig recordings for calibration and replay: CSV `t,y,x,p_s,valves`, and synthetic ones.
+
+Columns (SI): t (s, uniform), y (base displacement, m), x (sprung mass from its static position,
+m), p_s (air-spring gauge pressure, Pa), valves (integer bitmask of the OPEN pipes, bit 0 = the
+model file's first pipe). A bad file is one line (SignalError, exit 2).
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SignalError
+from ..model.rigfile import Rig
+from ..sim.plant import plant, simulate_fixed
+from ..util import read_input, write_text
+
+COLUMNS = ("t", "y", "x", "p_s", "valves")
+MAX_RECORDING_BYTES = 256 * 2**20
+
+
+@dataclass(frozen=True)
+class Recording:
+    t: np.ndarray
+    y: np.ndarray
+    x: np.ndarray
+    p_s: np.ndarray  # gauge, Pa
+    valves: np.ndarray  # int bitmask per sample
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    def ydot(self) -> np.ndarray:
+        return np.gradient(self.y, self.dt)
+
+
+def openings(rig: Rig, valves: np.ndarray) -> np.ndarray:
+    """(n, n_pipes + 1) plant parameter w of a physical-form plant: bit j of the mask opens
+    pipe j (`model.plant.physical_plant_expressions`; no extra laminar restriction)."""
+    w = np.zeros((len(valves), len(rig.pipes) + 1))
+    for j in range(len(rig.pipes)):
+        w[:, j] = (np.asarray(valves, int) >> j) & 1
+    return w
+
+
+def read_recording(path: str | Path, n_pipes: int) -> Recording:
+    raw = read_input(path, MAX_RECORDING_BYTES, "recording", SignalError)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SignalError(f"{path}: not a UTF-8 text file") from None
+    header = text.split("\n", 1)[0].strip().split(",")
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise SignalError(f"{path}: missing column(s) {', '.join(missing)} (need "
+                          f"{','.join(COLUMNS)})")
+    try:
+        data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as e:
+        raise SignalError(f"{path}: not numeric CSV ({str(e).splitlines()[0]})") from None
+    if data.shape[0] < 10 or data.shape[1] != len(header):
+        raise SignalError(f"{path}: needs at least 10 rows of {len(header)} values")
+    cols = {c: data[:, header.index(c)] for c in COLUMNS}
+    bad = [c for c in COLUMNS if not np.all(np.isfinite(cols[c]))]
+    if bad:
+        raise SignalError(f"{path}: column {bad[0]} has a NaN or infinite value")
+    return _checked(path, cols, n_pipes)
+
+
+def _checked(path, cols: dict, n_pipes: int) -> Recording:
+    t, mask = cols["t"], cols["valves"]
+    dt = np.diff(t)
+    if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * max(dt.mean(), 1e-12) + 1e-9:
+        raise SignalError(f"{path}: column t must be uniformly sampled and increasing")
+    if np.any(mask != np.round(mask)) or mask.min() < 0 or mask.max() >= 2**n_pipes:
+        k = int(np.argmax((mask != np.round(mask)) | (mask < 0) | (mask >= 2**n_pipes)))
+        raise SignalError(f"{path}: valves = {mask[k]:g} at t = {t[k]:g} s: must be an integer "
+                          f"bitmask of the {n_pipes} pipes (0..{2**n_pipes - 1})")
+    return Recording(t, cols["y"], cols["x"], cols["p_s"], mask.astype(int))
+
+
+def write_recording(path: str | Path, rec: Recording) -> Path:
+    lines = ["t,y,x,p_s,valves"]
+    lines += [f"{a:.6f},{b:.9e},{c:.9e},{d:.6f},{int(e)}"
+              for a, b, c, d, e in zip(rec.t, rec.y, rec.x, rec.p_s, rec.valves)]
+    return write_text(Path(path), "\n".join(lines) + "\n")
+
+
+def synthesize(rig: Rig, t: np.ndarray, y: np.ndarray, yd: np.ndarray, valves: np.ndarray,
+               noise_x: float = 0.0, noise_p: float = 0.0, seed: int = 0) -> Recording:
+    """A recording of `rig` (the fixed-step plant, `sim.plant`) from rest, with white noise of
+    the given standard deviations on x (m) and p_s (Pa)."""
+    if not rig.physical:
+        raise ValueError("synthesize needs a physical-form rig (flow != laminar on a pipe)")
+    xi = simulate_fixed(plant(rig, float(t[1] - t[0])), y, yd, openings(rig, valves))
+    rng = np.random.default_rng(seed)
+    x = xi[:, 0] + noise_x * rng.standard_normal(len(t))
+    p = xi[:, 2] - rig.file.rig.atmospheric_pressure + noise_p * rng.standard_normal(len(t))
+    return Recording(t, y, x, p, np.asarray(valves, int))
