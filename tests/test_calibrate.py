@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pneugen.identify import calibrate as C
-from pneugen.identify.recording import Recording, read_recording, synthesize, write_recording
+from pneugen.identify.recording import read_recording, synthesize, write_recording
 from pneugen.identify.replay import replay
 from pneugen.model.rigfile import load_rig, parse_rig
 

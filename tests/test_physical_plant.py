@@ -1,6 +1,7 @@
 """The plant with physical connection laws ([[pipe]] flow = ...): CVODES vs SDIRK3, the laminar
 limit, the model file's rules, and `pneugen simulate` on models/nieto2011_physical.toml."""
 
+import json
 import math
 import re
 
@@ -12,7 +13,7 @@ from pneugen.errors import ModelFileError
 from pneugen.model.rigfile import load_rig, parse_rig
 from pneugen.sim.plant import plant, simulate_fixed, simulate_reference, valve_inputs
 
-from .helpers import ROOT
+from .helpers import ROOT, run_cli
 
 PHYS = ROOT / "models" / "nieto2011_physical.toml"
 FS = 1000.0
@@ -87,10 +88,6 @@ def test_simulate_runs_the_physical_model_file(tmp_path):
     """`pneugen simulate --model models/nieto2011_physical.toml`: the Fig. 10a switch at 1 mm,
     shortened. The physical lines keep the pipe flow subsonic (the laminar law implies Mach ~18
     there) and the run reports it."""
-    import json
-
-    from .helpers import run_cli
-
     p = tmp_path / "s.toml"
     p.write_text('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 2.5\n'
                  'amplitude = 1e-3\nfrequency = "peak:narrow"\n[loop]\ninitial_pipe = "narrow"\n'

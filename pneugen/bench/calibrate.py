@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..identify.calibrate import calibrate, fitted_model_text
-from ..identify.recording import synthesize, write_recording
+from ..identify.recording import read_recording, synthesize, write_recording
 from ..identify.replay import replay
 from ..model.rigfile import DEFAULT_MODEL, load_rig, parse_rig
 from ..util import write_text
@@ -42,16 +42,21 @@ def excitation(seed: int, T: float = 60.0, fs: float = 1000.0, n_switch: int = 1
     return t, y, np.gradient(y, 1 / fs), mask
 
 
-def run(out: Path) -> dict:
+def run(out: Path, reuse: bool = False, n_windows: int = 6) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     text = PHYSICAL.read_text()
     truth = parse_rig(fitted_model_text(text, TRUTH))
     recs = {}
     for name, seed in (("fit", 1), ("replay", 2)):
+        path = out / f"recording_{name}.csv"
+        if reuse and path.exists():
+            recs[name] = read_recording(path, len(truth.pipes))
+            continue
         t, y, yd, m = excitation(seed)
         recs[name] = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed)
-        write_recording(out / f"recording_{name}.csv", recs[name])
-    fit = calibrate(load_rig(PHYSICAL), recs["fit"])
+        write_recording(path, recs[name])
+    fit = calibrate(load_rig(PHYSICAL), recs["fit"], n_windows=n_windows)
+    print(json.dumps(fit.to_json()), flush=True)
     fitted = out / "fitted.toml"
     write_text(fitted, fitted_model_text(text, fit.values))
     rep = {"fitted": replay(load_rig(fitted), recs["replay"]).to_json(),
@@ -65,9 +70,11 @@ def run(out: Path) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pneugen.bench.calibrate")
     ap.add_argument("--out", default="build/bench-calibrate")
+    ap.add_argument("--reuse", action="store_true", help="read the recordings already in --out")
+    ap.add_argument("--windows", type=int, default=6, help="fitted windows (0.5 s each)")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
-    r = run(Path(a.out))
+    r = run(Path(a.out), a.reuse, a.windows)
     f = r["fit"]
     print(f"fit: {f['seconds']:.1f} s, {f['iterations']} iterations, {f['windows']} windows")
     for k, v in f["parameters"].items():

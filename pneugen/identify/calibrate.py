@@ -4,11 +4,12 @@ Multiple shooting over the symbolic plant (`model.plant.physical_plant_expressio
 fitted parameters as CasADi symbols), solved by IPOPT with a Gauss-Newton Hessian (Bock's
 generalised Gauss-Newton: the objective's exact, constant Hessian, no constraint curvature):
 
-    min_{X, eta}  sum_k ((x_k - x_k^meas)/s_x)^2 + ((p_s,k - p_s,k^meas)/s_p)^2
+    min_{X, eta}  sum_k ((x_k - x_k^meas)/s_x)^2 + ((p_s,k - p_s,k^meas)/s_p)^2 + PRIOR |eta|^2
     s.t.          X_{k+1} = Phi(X_k, y, w, theta(eta))   inside each window
 
 Phi: RK4 over one shooting interval (10 ms = 5 steps of 2 ms on the 1 kHz samples of y, ydot),
-theta_i = theta0_i exp(eta_i) (positive, scaled). The recording is fitted on windows (WINDOW s each, one at each valve switch,
+theta_i = theta0_i exp(eta_i) (positive, scaled, |eta_i| <= ETA_MAX; the weak prior keeps a
+parameter the record does not excite at its start). The recording is fitted on windows (WINDOW s each, one at each valve switch,
 spread over the record, their initial states free), which keeps the fit to a minute. Standard
 errors: s^2 (J^T J)^-1 of the condensed residual Jacobian J = d r / d(window states, eta), s^2 =
 RSS / (m - n); correlations from the same matrix.
@@ -31,6 +32,8 @@ RK4_STEP = 2  # samples of the 1 kHz record per RK4 step
 INTERVAL = 5  # RK4 steps per shooting interval
 WINDOW = 0.5  # s per fitted window
 LEAD = 0.1  # s of a window before the valve switch it holds
+PRIOR = 1e-4  # weight of eta^2: keeps a parameter the data cannot see at its start value
+ETA_MAX = 3.0  # |ln(theta/theta0)| <= 3: a fitted value within a factor 20 of its start
 DEFAULT_FLOOR = {"damping": 50.0, "friction": 5.0}  # start of a key that is 0 in the file
 
 
@@ -44,10 +47,11 @@ def fit_keys(rig: Rig) -> list[str]:
 
 
 def default_keys(rig: Rig) -> list[str]:
-    """The physical connection model (valve conductance and line length of each pipe; C_r of a
-    laminar pipe) and the bellows damping."""
-    keys = [f"{p.name}.restriction" if p.connection is None else f"{p.name}.{k}"
-            for p in rig.pipes for k in (("valve_C", "length") if p.connection else ("",))]
+    """The physical connection model: each valve's sonic conductance (a laminar pipe: its C_r),
+    and the bellows damping. The lines' lengths are kept: with the valves they are ~0.99
+    correlated on a switching record (fit them with --fit when a blow-down test separates them)."""
+    keys = [f"{p.name}.restriction" if p.connection is None else f"{p.name}.valve_C"
+            for p in rig.pipes]
     return keys + ["damping"]
 
 
@@ -79,14 +83,16 @@ class FitResult:
     stderr: dict
     correlation: np.ndarray
     residual_rms: dict
-    seconds: float
+    seconds: float  # wall clock
     iterations: int
     windows: int
+    cpu_seconds: float = 0.0  # process CPU time (all threads): the fit's cost on a loaded machine
 
     def to_json(self) -> dict:
         return {"parameters": self.values, "start": self.start, "standard_errors": self.stderr,
                 "correlation": self.correlation.tolist(), "residual_rms": self.residual_rms,
-                "seconds": self.seconds, "iterations": self.iterations, "windows": self.windows}
+                "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
+                "iterations": self.iterations, "windows": self.windows}
 
 
 def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float) -> ca.Function:
@@ -184,8 +190,9 @@ def _nlp(Phi: ca.Function, pr: _Problem, n_eta: int):
     g = ca.vec((ends - X[:, (pr.starts + 1).tolist()]) / pr.scale)
     rx = (X[0, :].T - pr.xm) / pr.sx
     rp = (X[2, :].T - pr.pm) / pr.sp
-    f = ca.sumsqr(rx) + ca.sumsqr(rp)
-    diag = np.zeros(4 * nn + n_eta)
+    f = ca.sumsqr(rx) + ca.sumsqr(rp) + PRIOR * ca.sumsqr(eta)
+    diag = np.full(4 * nn + n_eta, 2 * PRIOR)
+    diag[:4 * nn] = 0.0
     diag[0:4 * nn:4] = 2 * (pr.scale[0] / pr.sx) ** 2
     diag[2:4 * nn:4] = 2 * (pr.scale[2] / pr.sp) ** 2
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
@@ -195,10 +202,10 @@ def _nlp(Phi: ca.Function, pr: _Problem, n_eta: int):
     return {"x": Z, "f": f, "g": g}, hess, nn
 
 
-def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows: int = 8,
+def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows: int = 6,
               max_iter: int = 40) -> FitResult:
     """Fit `keys` (default `default_keys`) of `rig` to the recording (module doc)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     keys = list(keys or default_keys(rig))
     check_keys(rig, keys)
     start = {k: current_value(rig, k) for k in keys}
@@ -211,7 +218,8 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
                       "hessian_constant": "yes", "sb": "yes"}}
     S = ca.nlpsol("calibrate", "ipopt", nlp, opts)
     z0 = np.concatenate([_initial_nodes(pr, rec).ravel(order="F"), np.zeros(len(keys))])
-    sol = S(x0=z0, lbg=0, ubg=0)
+    lbx = np.concatenate([np.full(4 * nn, -np.inf), np.full(len(keys), -ETA_MAX)])
+    sol = S(x0=z0, lbg=0, ubg=0, lbx=lbx, ubx=-lbx)
     z = np.array(sol["x"]).ravel()
     eta = z[4 * nn:]
     theta = theta0 * np.exp(eta)
@@ -222,7 +230,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     return FitResult(keys, {k: float(v) for k, v in zip(keys, theta)}, start,
                      {k: float(v) for k, v in zip(keys, se)}, corr, res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
-                     len(pr.node_samples) - len(pr.starts))
+                     len(pr.node_samples) - len(pr.starts), time.process_time() - c0)
 
 
 def _standard_errors(Phi: ca.Function, pr: _Problem, X: np.ndarray, eta: np.ndarray,
