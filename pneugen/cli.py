@@ -479,7 +479,8 @@ def _parser_calibrate(sub) -> None:
                    help="columns t,y,x,p_s,valves (s, m, m, Pa gauge, bitmask of open pipes)")
     p.add_argument("--out", required=True, metavar="M2.toml", help="the fitted model file")
     p.add_argument("--fit", default=None, metavar="K1,K2",
-                   help="keys to fit (default: each pipe's valve_C and length, damping)")
+                   help="keys to fit (default: each valve's valve_C, a bare pipe's length, "
+                        "a laminar pipe's restriction; damping)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=cmd_calibrate)
 

@@ -77,3 +77,12 @@ def test_calibration_recovers_a_rig_it_does_not_know(tmp_path):
     fit = r["replay"]["fitted"]
     assert fit["relative_error_x"] <= 0.10 and fit["relative_error_p_s"] <= 0.15
     assert r["replay"]["laminar (paper)"]["relative_error_x"] > fit["relative_error_x"]
+
+
+def test_fit_keys_follow_each_pipes_law(model_text):
+    rig = load_rig(PHYS)
+    assert C.default_keys(rig) == ["narrow.valve_C", "wide.valve_C", "damping"]
+    assert "narrow.length" in C.fit_keys(rig) and "narrow.restriction" not in C.fit_keys(rig)
+    lam = parse_rig(model_text)
+    assert C.default_keys(lam) == ["narrow.restriction", "wide.restriction", "damping"]
+    assert "wide.valve_C" not in C.fit_keys(lam)

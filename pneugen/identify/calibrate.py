@@ -41,8 +41,11 @@ def fit_keys(rig: Rig) -> list[str]:
     """Every key `--fit` accepts for this rig."""
     keys = ["damping", "friction", "polytropic_exponent"]
     for p in rig.pipes:
-        keys += ([f"{p.name}.restriction"] if p.connection is None else
-                 [f"{p.name}.{k}" for k in ("valve_C", "length", "diameter", "K_in", "K_out")])
+        law = "laminar" if p.connection is None else p.connection.law
+        mine = (["restriction"] if law == "laminar" else
+                (["valve_C"] if "valve" in law else []) +
+                (["length", "diameter", "K_in", "K_out"] if "pipe" in law else []))
+        keys += [f"{p.name}.{k}" for k in mine]
     return keys
 
 
@@ -50,7 +53,8 @@ def default_keys(rig: Rig) -> list[str]:
     """The physical connection model: each valve's sonic conductance (a laminar pipe: its C_r),
     and the bellows damping. The lines' lengths are kept: with the valves they are ~0.99
     correlated on a switching record (fit them with --fit when a blow-down test separates them)."""
-    keys = [f"{p.name}.restriction" if p.connection is None else f"{p.name}.valve_C"
+    keys = [f"{p.name}.restriction" if p.connection is None else
+            f"{p.name}.valve_C" if "valve" in p.connection.law else f"{p.name}.length"
             for p in rig.pipes]
     return keys + ["damping"]
 
