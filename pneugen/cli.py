@@ -16,7 +16,7 @@ import time
 import warnings
 from pathlib import Path
 
-from .errors import PneugenError
+from .errors import PneugenError, SignalError
 from .util import check_output
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,10 +134,13 @@ def cmd_estimate(args) -> int:
     est = WindowedEstimator(cfg, sample_rate=fs)  # the sample rate is the file's
     need = int(math.ceil(cfg.window_initial * fs))
     if len(t) < need:
-        from .errors import SignalError
-
         raise SignalError(f"{args.input}: {len(t)} samples, fewer than one estimator window "
                           f"({need} samples = window_initial {cfg.window_initial:g} s at {fs:g} Hz)")
+    over = np.flatnonzero(np.abs(y) > cfg.sample_limit)
+    if over.size:
+        raise SignalError(f"{args.input}: line {over[0] + 2}: y = {y[over[0]]:g} m is beyond the "
+                          f"sensor's range +-{cfg.sample_limit:g} m ([estimator] sample_limit, "
+                          f"default the [sensors] LVDT range; is the signal in metres?)")
     tr = est.run_compiled(y)
     header, cols = ["t", "f_hat"], [t, tr.f_hat]
     if cfg.kind == "chirp":
