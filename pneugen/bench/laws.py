@@ -24,7 +24,7 @@ from ..model.rigfile import Rig
 from ..sim.run import damping_for_ratio, run_scenario, with_damping
 from ..sim.scenario import load_scenario
 from ..util import atomic_write, write_json
-from ..toolchain import SCENARIOS
+from ..toolchain import SCENARIOS as SCENARIO_DIR
 
 SCENARIOS = ("fig8", "fig9", "fig10a", "fig10b", "iso8608_c")
 MODES = ("passive:*", "passive:optimal", "adaptive:paper", "adaptive:transient")
@@ -57,7 +57,7 @@ def compare(rig: Rig, scenarios=SCENARIOS, ratios=(0.0, 0.05), progress: bool = 
         prig = with_damping(rig, c) if zeta else rig
         crig = startup_rig(prig)
         for name in scenarios:
-            sc = load_scenario(SCENARIOS / f"{name}.toml")
+            sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
             run = run_scenario(prig, sc, MODES, controller_rig=crig, progress=progress,
                                design_rig=prig)
             for m, r in run.results.items():
@@ -70,7 +70,7 @@ def compare(rig: Rig, scenarios=SCENARIOS, ratios=(0.0, 0.05), progress: bool = 
 def valve_sweep(rig: Rig, delays_ms=DELAYS_MS, scenarios=("fig9", "fig8")) -> list:
     rows = []
     for name in scenarios:
-        sc = load_scenario(SCENARIOS / f"{name}.toml")
+        sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
         for dm in delays_ms:
             r2 = rig.with_valves(delay=dm * 1e-3)
             run = run_scenario(r2, sc, ("adaptive:paper", "adaptive:transient"),
@@ -88,7 +88,7 @@ def mismatch_sweep(rig: Rig, plant_ms=PLANT_DELAYS_MS, scenarios=("fig9", "fig8"
     rows = []
     crig = startup_rig(rig)
     for name in scenarios:
-        sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
+        sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
         for pm in plant_ms:
             run = run_scenario(rig, sc, ("adaptive:transient",), controller_rig=crig,
                                progress=False, design_rig=rig, plant_valve_delay=pm * 1e-3)

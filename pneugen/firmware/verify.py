@@ -75,7 +75,7 @@ def format_chain(v: dict) -> str:
         f"{'PASS' if ok else 'FAIL'}  {v['scenario']} ({v['samples']} samples): the same valve "
         f"command at every sample in PIL and float SIL, and in double SIL and Python"
         + ("" if ok else f" (first difference PIL/SIL {v['first_difference_pil_sil']})"),
-        f"      float against double: "
+        "      float against double: "
         + ("the same command at every sample" if same else
            f"first different command at {v['first_difference_sil_python']} s; "
            f"{len(st['pil'])} against {len(st['python'])} moves, rms x {r['pil'] * 1e3:.4f} "

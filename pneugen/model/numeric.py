@@ -83,7 +83,6 @@ def state_space(rig: Rig, C_r: float) -> control.StateSpace:
     import control  # python-control (with scipy.signal) is heavy: loaded on first use
 
     mats = [np.array(f(*_args(rig, C_r)), float) for f in _matrices()]
-    import control  # heavy (scipy.signal, matplotlib): only here
 
     return control.ss(*mats)
 

@@ -31,12 +31,12 @@ from ..model.rigfile import Rig, parse_rig
 from ..sim.run import damping_for_ratio, run_scenario, write_outputs
 from ..sim.scenario import load_scenario
 from ..sim.transients import PAPER_TABLE2, THRESHOLD, analyse_switch
+from ..toolchain import SCENARIOS
 from ..util import atomic_write, write_json
 from .document import Document
 from .transmissibility import figure2, figure3, figure4a
 
-ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS = ROOT / "models" / "scenarios"
+
 LOOP_SCENARIOS = ("fig8", "fig8_lvdt", "fig9", "fig9_lvdt", "iso8608_c")
 ZETA = 0.05
 

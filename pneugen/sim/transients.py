@@ -25,7 +25,6 @@ from ..model import symbols as S
 from ..model import transient as TR
 from ..model.derivation import derive
 from ..model.rigfile import Rig
-from .plant import plant
 from .excitation import ExcitationSeries
 from .loop import LoopResult
 from .plant import plant
@@ -96,7 +95,6 @@ def _free_response(G: sp.Expr, rig: Rig, C_r: float, e0, e1, e2, t: np.ndarray,
     num = TR.laplace_ic_terms(a, [e0, e1, e2])
     num_c = [float(c) for c in sp.Poly(sp.expand(num), S.s).all_coeffs()]
     den_c = list(reversed(a))
-    import control  # heavy (scipy.signal, matplotlib): only here
 
     sys = control.tf(num_c, den_c)
     _, yout = control.impulse_response(sys, T=t)
