@@ -159,3 +159,21 @@ def test_a_hostile_file_name_reaches_c_escaped_and_the_firmware_builds(tmp_path,
     assert '#define PNEUGEN_MODEL_NAME "ev\\"il\\\\*\\077\\012\\077\\077=' in header
     img = build_image(rig, "pil", gen, tmp_path / "fw", check_generated=False)
     assert img.elf.is_file()
+
+
+def test_an_image_changed_after_its_build_is_refused(tmp_path, rig):
+    """A flipped byte in the code passes every structural check; the build's digest catches it."""
+    from pneugen.firmware.flash import ImageError, check_digest
+
+    src = _elf()
+    if not (src.parent / (src.name + ".sha256")).is_file():
+        pytest.skip("image built before build digests (pneugen firmware build)")
+    elf = tmp_path / src.name
+    data = bytearray(src.read_bytes())
+    shutil.copy(src.parent / (src.name + ".sha256"), tmp_path / (src.name + ".sha256"))
+    elf.write_bytes(bytes(data))
+    assert check_digest(elf)
+    data[len(data) // 2] ^= 0x01
+    elf.write_bytes(bytes(data))
+    with pytest.raises(ImageError, match="changed since"):
+        check_digest(elf)

@@ -118,7 +118,9 @@ def build_image(rig: Rig, kind: str, gen_dir: Path = GENERATED, out_dir: Path = 
         if objs_final.exists():
             shutil.rmtree(objs_final)
         os.replace(objs, objs_final)
-        for p in (elf, mp):
+        digest = tmp / (elf.name + ".sha256")
+        digest.write_text(f"{hashlib.sha256(elf.read_bytes()).hexdigest()}  {elf.name}\n")
+        for p in (elf, mp, digest):
             os.replace(p, out_dir / p.name)
     return Image(kind, out_dir / elf.name, out_dir / mp.name, objs_final, usage, gsha, rig.sha256)
 

@@ -19,9 +19,11 @@ built-in STM32F405/F407 target (it needs a CMSIS pack that cannot be downloaded 
 
 from __future__ import annotations
 
+import hashlib
 import io
 import struct
 import subprocess
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,6 +55,7 @@ class ImageInfo:
     build: str
     sample_rate_hz: int
     load_segments: list
+    digest_checked: bool = False  # the image matches the digest its build wrote beside it
 
 
 def _cstr(b: bytes) -> str:
@@ -180,8 +183,26 @@ def _check_attributes(e, elf: Path) -> None:
         raise ImageError(f"{elf}: not the hard-float ABI (-mfloat-abi=hard)")
 
 
+def check_digest(elf: Path) -> bool:
+    """The image against the digest `pneugen firmware build` wrote beside it (<elf>.sha256):
+    True when it matches, False when there is none; an image changed since (a flipped byte in
+    its code, which no structural check sees) is refused."""
+    elf = Path(elf)
+    rec = elf.with_name(elf.name + ".sha256")
+    if not rec.is_file():
+        return False
+    want = read_input(rec, 4096, "image digest", ImageError).decode(errors="replace").split()[:1]
+    have = hashlib.sha256(read_input(elf, MAX_IMAGE_BYTES, "firmware image", ImageError)).hexdigest()
+    if want != [have]:
+        raise ImageError(f"{elf} changed since `pneugen firmware build` wrote it (sha256 "
+                         f"{have[:16]}..., the build recorded {(want or ['none'])[0][:16]}...): "
+                         f"rebuild it")
+    return True
+
+
 def check_image(elf: Path, rig: Rig, gen_dir: Path = GENERATED) -> ImageInfo:
     info = read_image(elf)
+    info.digest_checked = check_digest(elf)
     if info.build != "rig":
         raise ImageError(f"{elf}: a {info.build!r} image (semihosting, for QEMU): flash "
                          f"{BUILD / 'pneugen-rig.elf'}")
@@ -227,6 +248,9 @@ def flash(elf: Path, rig: Rig, probe: str = "stlink", tool_name: str = "openocd"
     if tool_name not in ("openocd", "pyocd"):
         raise PneugenError(f"--tool {tool_name!r}: must be openocd or pyocd")
     info = check_image(elf, rig, gen_dir)
+    if not info.digest_checked:
+        warnings.warn(f"{elf}: no build digest beside it ({Path(elf).name}.sha256): its bytes "
+                      f"cannot be checked against the build (structure and hashes were)")
     if tool_name == "pyocd":
         try:
             import pyocd  # noqa: F401
