@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from .schema import in_range, one_of, param
 
 KINDS = ("harmonic", "chirp")
+SOURCES = ("observer", "direct")
 MIN_WINDOW_SAMPLES = 16  # a window shorter than this is too short for the kernels' moments
 
 
@@ -55,6 +56,24 @@ class EstimatorConfig:
                                            "fault), and so is a step between two samples "
                                            "larger than a tone of this amplitude at f_max can "
                                            "make (default: the [sensors] LVDT range)")
+
+    source: str = param("", one_of(*SOURCES), default="observer",
+                        doc="what the estimator reads when the loop measures the response (the "
+                            "board): the base motion y reconstructed by the unknown-input "
+                            "observer from the LVDT, the spring pressure and the valve state "
+                            "(control/observer.py), or the LVDT itself (direct)")
+    observer_base_noise: float = param("m^2/s^3", in_range(1e-9, 1e6), default=1.0e-2,
+                                       doc="observer: spectral density of the white base "
+                                           "acceleration y'' (y is integrated white noise, no "
+                                           "frequency assumed); larger follows y faster")
+    observer_model_noise: float = param("", in_range(0.0, 1e3), default=1.0e-4,
+                                        doc="observer: process noise on the rig states (scaled "
+                                            "mm, cm/s, kPa per s): room for model error")
+    observer_move_uncertainty: float = param("", in_range(0.0, 100.0), default=1.0,
+                                             doc="observer: after a valve move the reservoir "
+                                                 "pressure's std grows by this times the "
+                                                 "estimated p_s - p_r (the linearised "
+                                                 "pressure equalisation is not trusted)")
 
     def check(self) -> str | None:
         if not self.window_min <= self.window_initial <= self.window_max:

@@ -168,6 +168,18 @@ class TransientDesign:
     p_limit: float  # plausible |pressure deviation| (Pa)
 
 
+def measurement_variances(sens) -> tuple[float, float]:
+    """(x, p_s) measurement noise variances in the scaled units (mm^2, kPa^2): the LVDT's stated
+    accuracy (or its quantisation), the pressure ADC's quantisation (its static accuracy is an
+    offset, removed by the start-up reference); 1 Pa^2 keeps an ideal ADC (bits = 0) from a
+    singular innovation covariance."""
+    lsb_x = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
+    lsb_p = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
+    var_x = max(sens.lvdt_accuracy**2, lsb_x**2 / 12) / SCALE[0] ** 2
+    var_p = max(lsb_p**2 / 12, 1.0) / SCALE[2] ** 2
+    return var_x, var_p
+
+
 def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1000.0
            ) -> TransientDesign:
     """The law's matrices for the rig (the controller's rig: the file's, or the start-up mass)."""
@@ -195,13 +207,7 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
             P.append(sla.solve_continuous_lyapunov((As - LYAP_SHIFT * np.eye(4)).T, -Q))
         polys.append(omega_poly(A, B, omega_ref))
     sens = rig.file.sensors
-    lsb_x = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
-    lsb_p = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
-    # measurement noise: the LVDT's stated accuracy (or its quantisation), the pressure ADC's
-    # quantisation (its static accuracy is an offset, removed by the start-up reference);
-    # 1 Pa^2 keeps an ideal ADC (bits = 0) from a singular innovation covariance
-    var_x = max(sens.lvdt_accuracy**2, lsb_x**2 / 12) / SCALE[0] ** 2
-    var_p = max(lsb_p**2 / 12, 1.0) / SCALE[2] ** 2
+    var_x, var_p = measurement_variances(sens)
     qx, qw = cfg.observer_model_noise, cfg.observer_excitation_noise
     return TransientDesign(
         configs=tuple(configs), n_pipes=len(rig.pipes), dt=dt, delay=delay, horizon=horizon,

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from ..control.laws import LoopLaw, loop_law, valve_targets
+from ..control.observer import BaseMotionObserver
 from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..model import numeric as N
 from ..model.rigfile import Rig
@@ -124,12 +125,15 @@ def _measure_pressure(p_gauge, sens):
 
 
 def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: str,
-                     oracle: bool, delay: int = 0, valve_time: float = 0.0
+                     oracle: bool, delay: int = 0, valve_time: float = 0.0,
+                     observer: BaseMotionObserver | None = None, reference=(0.0, 0.0)
                      ) -> tuple[ca.Function, int]:
     """One sample of the closed loop as a CasADi Function.
 
     state = [xi (4), estimator state, law state, valve command delay line (delay), valve
-    openings (n_pipes)]
+    openings (n_pipes), base-motion observer state (with `observer`)]
+    observer: measured = "response" only; the estimator then reads the observer's y_hat
+    (`control.observer`) instead of the LVDT; reference: (x, p_gauge) of the start-up reading
     inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
     outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
     step start, v_k, the law's health (1 for the paper law))
@@ -139,18 +143,21 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
     ne = est.layout.size
     nc = len(law.state0)
     npipe = len(rig.pipes)
-    nx = 4 + ne + nc + delay + npipe
+    no = observer.size if observer is not None else 0
+    nx = 4 + ne + nc + delay + npipe + no
     X = ca.SX.sym("state", nx)
     y0, yd0, y1, yd1, nz, ftrue = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "n", "f_true"))
     xi = X[0:4]
     es = X[4:4 + ne]
     cs = X[4 + ne:4 + ne + nc]
     line = X[4 + ne + nc:4 + ne + nc + delay]
-    op = X[4 + ne + nc + delay:]
+    op = X[4 + ne + nc + delay:4 + ne + nc + delay + npipe]
     sens = rig.file.sensors
     lvdt = _measure(xi[0] + (nz if measured == "response" else 0.0), sens)
     m = lvdt if measured == "response" else _measure(y0 + nz, sens)
     p_meas = _measure_pressure(xi[2] - rig.file.rig.atmospheric_pressure, sens)
+    if observer is not None:
+        ob_u, m, _ = observer.update(X[nx - no:], lvdt, p_meas, ca.DM(list(reference)))
     es_next, outs = est.step([es[i] for i in range(ne)], m, CasadiOps)
     f_hat, valid = outs[0], outs[1]
     if oracle:
@@ -170,7 +177,8 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
         op_next.append(op[j] + ca.fmin(ca.fmax(target - op[j], -rate), rate))
     C_end = sum(op_next[j] * C[j] for j in range(npipe))
     xi_next = pl.step(xi, y0, yd0, y1, yd1, C_start, C_end)
-    state_next = ca.vertcat(xi_next, *es_next, cs_next, *line_next, *op_next)
+    ob_next = [observer.predict(ob_u, acting)] if observer is not None else []
+    state_next = ca.vertcat(xi_next, *es_next, cs_next, *line_next, *op_next, *ob_next)
     f = ca.Function("pneugen_loop_step", [X, y0, yd0, y1, yd1, nz, ftrue],
                     [state_next, ca.vertcat(xi[0], xi[2], xi[3], f_hat, valid, acting, C_start,
                                             xi[1], healthy)],
@@ -187,10 +195,24 @@ def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
     return ca.Function(f"loop_block_{m}", ins, [states[:, -1], outs])
 
 
-def _initial_loop_state(rig, est, law: LoopLaw, pl, delay: int) -> np.ndarray:
+def _initial_loop_state(rig, est, law: LoopLaw, pl, delay: int,
+                        observer: BaseMotionObserver | None = None) -> np.ndarray:
     op = np.array([1.0 if law.valves[law.safe] & (1 << j) else 0.0
                    for j in range(len(rig.pipes))])
-    return np.concatenate([pl.x0, est.initial_state(), law.state0, np.full(delay, law.safe), op])
+    ob = observer.initial_state() if observer is not None else []
+    return np.concatenate([pl.x0, est.initial_state(), law.state0, np.full(delay, law.safe), op,
+                           ob])
+
+
+def loop_observer(design_rig: Rig, law: LoopLaw, measured: str, sample_rate: float
+                  ) -> BaseMotionObserver | None:
+    """The base-motion observer the estimator reads through: on the board's configuration
+    (measured = "response") with [estimator] source = "observer", designed from the model file
+    for the law's configurations; else None (the estimator reads the measured channel)."""
+    if measured != "response" or design_rig.file.estimator.source != "observer":
+        return None
+    return BaseMotionObserver(design_rig, law.restrictions, design_rig.file.estimator,
+                              sample_rate, law.safe)
 
 
 def controller_reference(rig: Rig) -> tuple[float, float]:
@@ -211,14 +233,15 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     est = WindowedEstimator(rig.estimator)
     crig = controller_rig or rig
     cfg = crig.file.controller
-    lw = loop_law(crig, est.cfg.sample_rate, law, reference=controller_reference(rig),
-                  design_rig=design_rig)
+    ref = controller_reference(rig)
+    lw = loop_law(crig, est.cfg.sample_rate, law, reference=ref, design_rig=design_rig)
     delay = int(round(cfg.valve_delay * est.cfg.sample_rate))
     pl = plant(rig, 1.0 / est.cfg.sample_rate)
-    f, nx = closed_loop_step(rig, est, lw, measured, oracle, delay, cfg.valve_time)
+    ob = None if oracle else loop_observer(design_rig or crig, lw, measured, est.cfg.sample_rate)
+    f, nx = closed_loop_step(rig, est, lw, measured, oracle, delay, cfg.valve_time, ob, ref)
     n = len(ex.t)
     out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy
-    state = _initial_loop_state(rig, est, lw, pl, delay)
+    state = _initial_loop_state(rig, est, lw, pl, delay, ob)
     stopped = None
     blk = _block_function(f, nx, BLOCK)
     y_next = np.append(ex.y[1:], ex.y[-1])

@@ -1,0 +1,195 @@
+"""The base-motion observer: y and ydot reconstructed from what the board measures.
+
+The board reads the LVDT on the sprung mass (x), the spring gauge pressure (p_s) and knows the
+valve configuration it commanded; it has no sensor of the base motion y. Fed x, the frequency
+estimator follows the free ringing a valve move leaves at the new configuration's natural
+frequency. This observer explains that ringing by the rig's own states, so it does not reach the
+estimate of y:
+
+- plant: the derived linearisation of Eq. (1), d/dt xi = A_c xi + B_c (y, ydot)
+  (`model.numeric.linear_matrices`, xi = (x, v, p_s, p_r)), for the configuration c acting
+  (its C_r; switched at every move);
+- base motion: y modelled without any frequency, as integrated white noise (a double
+  integrator driven by a white acceleration of spectral density `observer_base_noise`),
+  d/dt (y, ydot) = (ydot, w);
+- the augmented system z = (xi, y, ydot) is discretised exactly (Van Loan: Ad = exp(Aa dt),
+  Qd = int exp(Aa s) Qc exp(Aa s)^T ds), measured through H = rows (x, p_s), and observed by the
+  steady-state Kalman filter of each configuration (the discrete Riccati equation; predicted
+  covariance P_c, gain K_c = P_c H^T (H P_c H^T + R)^-1).
+
+Between moves the map y -> y_hat is linear and time invariant, so a tone in y is a tone of the
+same frequency in y_hat, and the free response of the plant is an error the filter's own
+dynamics (I - K_c H) Ad_c remove. y_hat (in metres, the LVDT's units) feeds the windowed
+algebraic estimator (`estimators.windowed`), whose validity flag is the estimate's.
+
+The step is CasADi SX (two pieces: the measurement update before the estimator, the prediction
+once the acting configuration is known); every matrix comes from the model file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+
+from ..config.estimator import EstimatorConfig
+from ..model import numeric as N
+from ..model.rigfile import Rig
+from .transient import P0, SCALE, W_SCALE, _sel_mat, measurement_variances
+
+YD_SCALE = 1e-2  # ydot (m/s) -> cm/s
+NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
+DESIGN_SHIFT = 1e-3  # 1/s: the Riccati equation is solved for Aa - shift I (marginal modes)
+
+
+@dataclass(frozen=True)
+class ObserverDesign:
+    """Every number of the base-motion observer, computed from the model file."""
+
+    restrictions: tuple  # C_r per configuration (the law's configuration indices)
+    dt: float
+    Ad: tuple  # per configuration, 6x6 (scaled)
+    Qd: tuple  # per configuration, 6x6 process noise per sample
+    Rm: np.ndarray  # measurement noise variances (2): x (mm^2), p_s (kPa^2)
+    move_uncertainty: float  # std of p_r after a move, per kPa of p_s - p_r
+    x_limit: float  # plausible |LVDT deviation| (m)
+    p_limit: float  # plausible |pressure deviation| (Pa)
+
+
+def augmented(rig: Rig, C_r: float) -> np.ndarray:
+    """Aa (6x6, scaled): the linearised rig driven by (y, ydot), y integrated white noise."""
+    A, B = N.linear_matrices(rig, C_r)
+    T = np.diag(SCALE)
+    Ti = np.diag(1.0 / SCALE)
+    Aa = np.zeros((NZO, NZO))
+    Aa[:4, :4] = Ti @ A @ T
+    Aa[:4, 4:] = Ti @ B @ np.diag([W_SCALE, YD_SCALE])
+    Aa[4, 5] = YD_SCALE / W_SCALE  # d/dt y (mm) = ydot (cm/s) * 10
+    return Aa
+
+
+def van_loan(Aa: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Qd) of d/dt z = Aa z + white noise of intensity Qc, sampled every dt."""
+    n = Aa.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -Aa
+    M[:n, n:] = Qc
+    M[n:, n:] = Aa.T
+    E = sla.expm(M * dt)
+    Ad = E[n:, n:].T
+    return Ad, Ad @ E[:n, n:]
+
+
+def design(rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
+           sample_rate: float | None = None) -> ObserverDesign:
+    """The observer of `rig` for the configurations with restrictions C_r (one per index)."""
+    cfg = cfg or rig.file.estimator
+    fs = float(sample_rate or cfg.sample_rate)
+    dt = 1.0 / fs
+    sens = rig.file.sensors
+    qm = cfg.observer_model_noise
+    Qc = np.diag([qm, qm, qm, qm, 0.0, cfg.observer_base_noise / YD_SCALE**2])
+    Ads, Qds = zip(*(van_loan(augmented(rig, float(c)), Qc, dt) for c in restrictions))
+    return ObserverDesign(tuple(float(c) for c in restrictions), dt, Ads, Qds,
+                          np.array(measurement_variances(sens)), cfg.observer_move_uncertainty,
+                          sens.lvdt_range, sens.pressure_range)
+
+
+def steady_gain(d: ObserverDesign, k: int) -> np.ndarray:
+    """The steady-state Kalman gain (6x2) of configuration k (the discrete Riccati equation,
+    solved for Aa - DESIGN_SHIFT I: the all-shut configuration's p_r is unobservable)."""
+    H = np.zeros((2, NZO))
+    H[0, 0] = H[1, 2] = 1.0
+    Ad = d.Ad[k] * math.exp(-DESIGN_SHIFT * d.dt)
+    R = np.diag(d.Rm)
+    P = sla.solve_discrete_are(Ad.T, H.T, d.Qd[k], R)
+    return P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+
+
+def _tri():
+    return [(i, j) for i in range(NZO) for j in range(i, NZO)]
+
+
+def unpack_cov(flat) -> ca.SX:
+    """The symmetric 6x6 covariance from its upper triangle (row by row)."""
+    P = ca.SX(NZO, NZO)
+    for k, (i, j) in enumerate(_tri()):
+        P[i, j] = flat[k]
+        P[j, i] = flat[k]
+    return P
+
+
+class BaseMotionObserver:
+    """The observer for one rig and one set of configurations (the law's): a Kalman filter of
+    z = (xi, y, ydot) whose covariance is propagated (21 values), so that after a move the
+    innovation goes where the uncertainty is."""
+
+    def __init__(self, rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
+                 sample_rate: float | None = None, initial_config: int = 0):
+        self.d = design(rig, restrictions, cfg, sample_rate)
+        self.initial_config = int(initial_config)
+
+    @property
+    def size(self) -> int:
+        return NZO + len(_tri()) + 1  # z, its covariance, the configuration last propagated
+
+    def initial_state(self) -> list[float]:
+        return ([0.0] * NZO + [float(P0[i]) if i == j else 0.0 for i, j in _tri()]
+                + [float(self.initial_config)])
+
+    def update(self, X, x_meas, p_meas, ref):
+        """Measurement update (SX): ((z_u, P_u), y_hat (m), ydot_hat (m/s)). x_meas: LVDT (m),
+        p_meas: spring gauge pressure (Pa), ref: (x, p) of the start-up reading. An implausible
+        sample (NaN, beyond the sensor's range) is skipped: the prediction stands."""
+        d = self.d
+        z, P = X[0:NZO], unpack_cov(X[NZO:NZO + len(_tri())])
+        dx, dp = x_meas - ref[0], p_meas - ref[1]
+        plaus = ca.logic_and(ca.fabs(dx) < d.x_limit, ca.fabs(dp) < d.p_limit)
+        nu0 = ca.if_else(plaus, dx / SCALE[0], 0.0) - z[0]
+        nu1 = ca.if_else(plaus, dp / SCALE[2], 0.0) - z[2]
+        S00, S01, S11 = P[0, 0] + d.Rm[0], P[0, 2], P[2, 2] + d.Rm[1]
+        idet = 1.0 / (S00 * S11 - S01 * S01)
+        i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
+        PH0, PH1 = P[:, 0], P[:, 2]
+        K0, K1 = PH0 * i00 + PH1 * i01, PH0 * i01 + PH1 * i11
+        zu = ca.if_else(plaus, z + K0 * nu0 + K1 * nu1, z)
+        Pu = ca.SX(NZO, NZO)
+        for i, j in _tri():
+            Pu[i, j] = ca.if_else(plaus, P[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j], P[i, j])
+            Pu[j, i] = Pu[i, j]
+        return (zu, Pu, X[-1]), zu[4] * W_SCALE, zu[5] * YD_SCALE
+
+    def predict(self, upd, config):
+        """The next state (SX): z and P propagated one sample under `config` (the acting one).
+        At a move the linearised pressure equalisation is not trusted: p_r's variance grows by
+        (move_uncertainty (p_s - p_r))^2."""
+        zu, Pu, last = upd
+        moved = config != last
+        dp = self.d.move_uncertainty * (zu[2] - zu[3])
+        Pm = ca.SX(Pu)
+        Pm[3, 3] = Pu[3, 3] + ca.if_else(moved, dp * dp, 0.0)
+        F = _sel_mat(config, self.d.Ad)
+        Pp = ca.mtimes(F, ca.mtimes(Pm, F.T)) + _sel_mat(config, self.d.Qd, symmetric=True)
+        return ca.vertcat(ca.mtimes(F, zu), *[Pp[i, j] for i, j in _tri()], config)
+
+    def step_function(self, name: str = "pneugen_observer_step") -> ca.Function:
+        """(state, x_meas, p_meas, ref, config) -> (state_next, y_hat, ydot_hat)."""
+        X = ca.SX.sym("state", self.size)
+        xm, pm, c = ca.SX.sym("x_meas"), ca.SX.sym("p_meas"), ca.SX.sym("config")
+        ref = ca.SX.sym("ref", 2)
+        upd, yh, ydh = self.update(X, xm, pm, ref)
+        return ca.Function(name, [X, xm, pm, ref, c], [self.predict(upd, c), yh, ydh],
+                           ["state", "x_meas", "p_meas", "ref", "config"],
+                           ["state_next", "y_hat", "ydot_hat"])
+
+    def run(self, x_meas, p_meas, ref, config) -> tuple[np.ndarray, np.ndarray]:
+        """(y_hat, ydot_hat) over recorded samples (numpy arrays; config per sample: the
+        configuration acting from that sample on)."""
+        f = self.step_function().mapaccum(len(x_meas))
+        _, yh, ydh = f(self.initial_state(), np.asarray(x_meas)[None, :],
+                       np.asarray(p_meas)[None, :], ca.repmat(ca.DM(list(ref)), 1, len(x_meas)),
+                       np.asarray(config, float)[None, :])
+        return np.array(yh).ravel(), np.array(ydh).ravel()
