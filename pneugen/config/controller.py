@@ -63,3 +63,12 @@ class ControllerConfig:
     observer_recover_time: float = param("s", in_range(0, 60), default=0.2,
                                          doc="observer: healthy this long before the transient "
                                              "law takes over again")
+    frequency_uncertainty: float = param("", in_range(0.0, 0.5), default=0.02,
+                                         doc="transient law: relative error of the estimated "
+                                             "frequency the significance test allows for (the "
+                                             "forced response it shifts is no free energy)")
+    shared_observer: bool = param("", default=True,
+                                  doc="transient law: where the base-motion observer runs (the "
+                                      "board: measured = response, [estimator] source = "
+                                      "observer) use its state and innovation instead of the "
+                                      "law's own filter")

@@ -69,11 +69,19 @@ class EstimatorConfig:
     observer_model_noise: float = param("", in_range(0.0, 1e3), default=1.0e-4,
                                         doc="observer: process noise on the rig states (scaled "
                                             "mm, cm/s, kPa per s): room for model error")
-    observer_move_uncertainty: float = param("", in_range(0.0, 100.0), default=1.0,
+    observer_move_uncertainty: float = param("", in_range(0.0, 100.0), default=0.0,
                                              doc="observer: after a valve move the reservoir "
                                                  "pressure's std grows by this times the "
                                                  "estimated p_s - p_r (the linearised "
                                                  "pressure equalisation is not trusted)")
+
+    move_settle: float = param("s", in_range(0.0, 1.0), default=0.1,
+                               doc="observer source: after a valve move no window starts for "
+                                   "this long (the move's transient in y_hat)")
+    move_hold: float = param("s", in_range(0.0, 10.0), default=1.0,
+                             doc="observer source: after a move the estimate of the moment of "
+                                 "the move is held (valid) at most this long, until a window "
+                                 "started after the move is usable")
 
     def check(self) -> str | None:
         if not self.window_min <= self.window_initial <= self.window_max:

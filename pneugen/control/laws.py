@@ -26,7 +26,8 @@ class LoopLaw:
     valves: list  # per configuration
     restrictions: list
     safe: int
-    step: object  # (state, f, valid, x_meas, p_meas) -> (state_next, config, healthy) (SX)
+    step: object  # (state, f, valid, x_meas, p_meas[, shared]) -> (state_next, config, healthy)
+    # (SX); shared: the base-motion observer's update, when it runs (`control.observer`)
 
 
 def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
@@ -41,7 +42,7 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
     if law == "paper":
         ctl = SwitchingController(rig, cfg, sample_rate)
 
-        def step(cs, f, v, xm, pm):
+        def step(cs, f, v, xm, pm, shared=None):
             new, pipe = ctl.step([cs[0], cs[1]], f, v, CasadiOps)
             return ca.vertcat(*new), pipe, 1.0
 
@@ -53,8 +54,9 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
     ref = reference if reference is not None else (0.0, rig.static_gauge_pressure)
     mod2 = ca.DM(SwitchingController(rig, cfg, sample_rate).coefficient_vector())
 
-    def step_t(cs, f, v, xm, pm):
-        st, c, diag = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0)
+    def step_t(cs, f, v, xm, pm, shared=None):
+        use = shared if cfg.shared_observer else None
+        st, c, diag = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0, use)
         return st, c, diag[0]
 
     return LoopLaw("transient", tl.initial_state(), [c.valves for c in tl.d.configs],

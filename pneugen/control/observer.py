@@ -38,9 +38,9 @@ import scipy.linalg as sla
 from ..config.estimator import EstimatorConfig
 from ..model import numeric as N
 from ..model.rigfile import Rig
-from .transient import P0, SCALE, W_SCALE, _sel_mat, measurement_variances
+from .kalman import SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances
+from .transient import P0, _sel_mat
 
-YD_SCALE = 1e-2  # ydot (m/s) -> cm/s
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
 DESIGN_SHIFT = 1e-3  # 1/s: the Riccati equation is solved for Aa - shift I (marginal modes)
 
@@ -141,32 +141,20 @@ class BaseMotionObserver:
                 + [float(self.initial_config)])
 
     def update(self, X, x_meas, p_meas, ref):
-        """Measurement update (SX): ((z_u, P_u), y_hat (m), ydot_hat (m/s)). x_meas: LVDT (m),
-        p_meas: spring gauge pressure (Pa), ref: (x, p) of the start-up reading. An implausible
-        sample (NaN, beyond the sensor's range) is skipped: the prediction stands."""
+        """Measurement update (SX, `kalman.measurement_update`): (update, y_hat (m), ydot_hat
+        (m/s)), update = (z_u, P_u, last configuration, nis, plausible). x_meas: LVDT (m),
+        p_meas: spring gauge pressure (Pa), ref: (x, p) of the start-up reading."""
         d = self.d
         z, P = X[0:NZO], unpack_cov(X[NZO:NZO + len(_tri())])
-        dx, dp = x_meas - ref[0], p_meas - ref[1]
-        plaus = ca.logic_and(ca.fabs(dx) < d.x_limit, ca.fabs(dp) < d.p_limit)
-        nu0 = ca.if_else(plaus, dx / SCALE[0], 0.0) - z[0]
-        nu1 = ca.if_else(plaus, dp / SCALE[2], 0.0) - z[2]
-        S00, S01, S11 = P[0, 0] + d.Rm[0], P[0, 2], P[2, 2] + d.Rm[1]
-        idet = 1.0 / (S00 * S11 - S01 * S01)
-        i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
-        PH0, PH1 = P[:, 0], P[:, 2]
-        K0, K1 = PH0 * i00 + PH1 * i01, PH0 * i01 + PH1 * i11
-        zu = ca.if_else(plaus, z + K0 * nu0 + K1 * nu1, z)
-        Pu = ca.SX(NZO, NZO)
-        for i, j in _tri():
-            Pu[i, j] = ca.if_else(plaus, P[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j], P[i, j])
-            Pu[j, i] = Pu[i, j]
-        return (zu, Pu, X[-1]), zu[4] * W_SCALE, zu[5] * YD_SCALE
+        zu, Pu, nis, plaus = measurement_update(z, P, x_meas, p_meas, ref, d.Rm, d.x_limit,
+                                                d.p_limit)
+        return (zu, Pu, X[-1], nis, plaus), zu[4] * W_SCALE, zu[5] * YD_SCALE
 
     def predict(self, upd, config):
         """The next state (SX): z and P propagated one sample under `config` (the acting one).
         At a move the linearised pressure equalisation is not trusted: p_r's variance grows by
         (move_uncertainty (p_s - p_r))^2."""
-        zu, Pu, last = upd
+        zu, Pu, last = upd[:3]
         moved = config != last
         dp = self.d.move_uncertainty * (zu[2] - zu[3])
         Pm = ca.SX(Pu)

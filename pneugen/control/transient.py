@@ -49,11 +49,9 @@ from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
+from .kalman import SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances
 from .switching import SwitchingController
 
-# state scaling: x (m), v (m/s), p_s (Pa), p_r (Pa) -> mm, cm/s, kPa, kPa; w (m) -> mm
-SCALE = np.array([1e-3, 1e-2, 1e3, 1e3])
-W_SCALE = 1e-3
 LYAP_SHIFT = 1e-3  # 1/s: A - shift I for the Lyapunov equation (the marginal total-mass mode)
 P0 = np.array([1.0, 1.0, 100.0, 100.0, 10.0, 10.0])  # initial covariance, scaled units^2
 NZ = 6  # observer state: xi (4) + w (2)
@@ -168,18 +166,6 @@ class TransientDesign:
     p_limit: float  # plausible |pressure deviation| (Pa)
 
 
-def measurement_variances(sens) -> tuple[float, float]:
-    """(x, p_s) measurement noise variances in the scaled units (mm^2, kPa^2): the LVDT's stated
-    accuracy (or its quantisation), the pressure ADC's quantisation (its static accuracy is an
-    offset, removed by the start-up reference); 1 Pa^2 keeps an ideal ADC (bits = 0) from a
-    singular innovation covariance."""
-    lsb_x = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
-    lsb_p = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
-    var_x = max(sens.lvdt_accuracy**2, lsb_x**2 / 12) / SCALE[0] ** 2
-    var_p = max(lsb_p**2 / 12, 1.0) / SCALE[2] ** 2
-    return var_x, var_p
-
-
 def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1000.0
            ) -> TransientDesign:
     """The law's matrices for the rig (the controller's rig: the file's, or the start-up mass)."""
@@ -288,6 +274,18 @@ def _rotate(w, c, s):
     return ca.vertcat(c * w[0] + s * w[1], -s * w[0] + c * w[1])
 
 
+def shared_update(shared, omega):
+    """(z_u, P_u, nis, plausible) of the law's observer from the base-motion observer's update:
+    xi as it is, the exosystem w = (y, ydot / omega) (mm) from its y (mm) and ydot (cm/s); P_u
+    its covariance of xi (the law uses no other block)."""
+    zo, Po, _, nis, plaus = shared
+    w1 = zo[5] * (YD_SCALE / W_SCALE) / omega
+    zu = ca.vertcat(zo[0:4], zo[4], w1)
+    Pu = ca.SX(NZ, NZ)
+    Pu[0:4, 0:4] = Po[0:4, 0:4]
+    return zu, Pu, nis, plaus
+
+
 class TransientLaw:
     """The law for one rig; `step_function` is what the loop, the SIL and the firmware run."""
 
@@ -314,9 +312,12 @@ class TransientLaw:
         return st
 
     # ------------------------------------------------------------------------------- the step
-    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready):
+    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready, shared=None):
         """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
+        shared: the base-motion observer's update (`observer.BaseMotionObserver.update`): the
+        law then uses its state (xi, and w = (y, ydot / omega) from its y, ydot) and innovation
+        instead of running its own filter (whose entries of X are then carried unchanged).
         Returns (state_next, configuration index, diagnostics (healthy, nis, J_stay))."""
         d = self.d
         L = self.layout
@@ -329,30 +330,11 @@ class TransientLaw:
              ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for")}
         omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
         # ---- 1. measurement update (x, p_s deviations from the start-up reading, scaled)
-        mx = (x_meas - ref[0]) / SCALE[0]
-        mp = (p_meas - ref[1]) / SCALE[2]
-        plaus = ca.logic_and(ca.fabs(x_meas - ref[0]) < d.x_limit,
-                             ca.fabs(p_meas - ref[1]) < d.p_limit)
-        nu0 = ca.if_else(plaus, mx, 0.0) - z[0]
-        nu1 = ca.if_else(plaus, mp, 0.0) - z[2]
-        S00 = Pm[0, 0] + d.Rm[0]
-        S01 = Pm[0, 2]
-        S11 = Pm[2, 2] + d.Rm[1]
-        det = S00 * S11 - S01 * S01
-        idet = 1.0 / det
-        i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
-        nis = nu0 * (i00 * nu0 + i01 * nu1) + nu1 * (i01 * nu0 + i11 * nu1)
-        # K = P H^T S^-1 (6 x 2)
-        PH0, PH1 = Pm[:, 0], Pm[:, 2]
-        K0 = PH0 * i00 + PH1 * i01
-        K1 = PH0 * i01 + PH1 * i11
-        zu = z + K0 * nu0 + K1 * nu1
-        Pu = ca.SX(NZ, NZ)  # Pm - K H Pm, built symmetric (the upper triangle, mirrored)
-        for i, j in _tri_index():
-            Pu[i, j] = Pm[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j]
-            Pu[j, i] = Pu[i, j]
-        zu = ca.if_else(plaus, zu, z)
-        Pu = ca.if_else(plaus, Pu, Pm)
+        if shared is None:
+            zu, Pu, nis, plaus = measurement_update(z, Pm, x_meas, p_meas, ref, d.Rm, d.x_limit,
+                                                    d.p_limit)
+        else:
+            zu, Pu, nis, plaus = shared_update(shared, omega)
         nis_f = g["nis"] + d.nis_alpha * (ca.if_else(plaus, nis, 0.0) - g["nis"])
         diverged = ca.logic_or(nis_f > self.cfg.observer_nis_limit, ca.logic_not(plaus))
         healthy_for = ca.if_else(diverged, 0.0, ca.fmin(g["healthy_for"] + 1.0, 1e9))
@@ -369,13 +351,7 @@ class TransientLaw:
         th2 = th * th
         c1 = 1 - th2 / 2 * (1 - th2 / 12 * (1 - th2 / 30))
         s1 = th * (1 - th2 / 6 * (1 - th2 / 20 * (1 - th2 / 42)))
-        Pis = []
-        for poly in d.polys:
-            rows = pi_matrix(poly, omega, d.row_scale)
-            Pi = ca.SX(4, 2)
-            for i, (re, im) in enumerate(rows):
-                Pi[i, 0], Pi[i, 1] = re, im
-            Pis.append(Pi)
+        Pis = [self._pi(poly, omega) for poly in d.polys]
         cmd, since = g["cmd"], g["since"]
         P_t = _sel_mat(target, d.P, symmetric=True)
         cd, sd = _rot_pow(c1, s1, d.delay)
@@ -406,7 +382,7 @@ class TransientLaw:
         # what the observer cannot resolve: the free energy of its own state error,
         # trace(P_t Cov(xi)); a move must gain more than `significance` times that
         J_noise = sum(P_t[i, j] * Pu[i, j] for i in range(4) for j in range(4))
-        floor = self.cfg.significance * J_noise
+        floor = self.cfg.significance * (J_noise + self._frequency_floor(omega, w, target, P_t))
         small = J_stay < ca.fmax(self.cfg.free_threshold * E_f, floor)
         gain = J_stay - J_best
         want_t = ca.if_else(small, target,
@@ -436,11 +412,34 @@ class TransientLaw:
         R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
         G = ca.mtimes(Pi_a, R) - ca.mtimes(Ad_a, Pi_a)
         F = ca.vertcat(ca.horzcat(Ad_a, G), ca.horzcat(ca.SX(2, 4), R))
-        zp = ca.mtimes(F, zu)
-        Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd))
+        zp = ca.mtimes(F, zu) if shared is None else z
+        Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd)) if shared is None else Pm
         state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
                                 since_n, tokens_n, nis_f, healthy_for)
         return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+
+    def _pi(self, poly: OmegaPoly, omega) -> ca.SX:
+        """Pi_c(omega) (4x2, scaled rows) as an SX matrix."""
+        Pi = ca.SX(4, 2)
+        for i, (re, im) in enumerate(pi_matrix(poly, omega, self.d.row_scale)):
+            Pi[i, 0], Pi[i, 1] = re, im
+        return Pi
+
+    def _frequency_floor(self, omega, w, target, P_t):
+        """The free energy an error of the estimated frequency fakes: the forced response moves
+        by s = d(Pi_t w)/d ln omega per unit relative error (the derivative of the rational
+        functions, by CasADi's differentiation), so an error of `frequency_uncertainty` leaves
+        a residual e ~ delta s that no move removes: J_f = delta^2 s^T P_t s."""
+        delta = self.cfg.frequency_uncertainty
+        if delta <= 0:
+            return 0.0
+        om = ca.SX.sym("om")
+        dPis = []
+        for poly in self.d.polys[:self.d.n_pipes]:
+            dPi = ca.jacobian(ca.vec(self._pi(poly, om)), om)
+            dPis.append(ca.reshape(ca.substitute(dPi, om, omega), 4, 2))
+        s = omega * ca.mtimes(_sel(target, dPis), w)
+        return delta * delta * ca.mtimes(s.T, ca.mtimes(P_t, s))
 
     def step_function(self, name: str = "pneugen_transient_step") -> ca.Function:
         """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready) -> (state_next, config,

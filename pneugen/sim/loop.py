@@ -23,6 +23,7 @@ import numpy as np
 
 from ..control.laws import LoopLaw, loop_law, valve_targets
 from ..control.observer import BaseMotionObserver
+from ..estimators.excitation import MoveAwareEstimator
 from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..model import numeric as N
 from ..model.rigfile import Rig
@@ -124,7 +125,7 @@ def _measure_pressure(p_gauge, sens):
     return ca.fmin(ca.fmax(q, 0.0), 2**sens.pressure_bits - 1) * lsb
 
 
-def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: str,
+def closed_loop_step(rig: Rig, est: WindowedEstimator | MoveAwareEstimator, law: LoopLaw, measured: str,
                      oracle: bool, delay: int = 0, valve_time: float = 0.0,
                      observer: BaseMotionObserver | None = None, reference=(0.0, 0.0)
                      ) -> tuple[ca.Function, int]:
@@ -133,14 +134,15 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
     state = [xi (4), estimator state, law state, valve command delay line (delay), valve
     openings (n_pipes), base-motion observer state (with `observer`)]
     observer: measured = "response" only; the estimator then reads the observer's y_hat
-    (`control.observer`) instead of the LVDT; reference: (x, p_gauge) of the start-up reading
+    (`control.observer`) instead of the LVDT, through `est` = a MoveAwareEstimator (re-armed at
+    every move); reference: (x, p_gauge) of the start-up reading
     inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
     outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
     step start, v_k, the law's health (1 for the paper law))
     """
     dt = 1.0 / est.cfg.sample_rate
     pl = plant(rig, dt)
-    ne = est.layout.size
+    ne = len(est.initial_state())
     nc = len(law.state0)
     npipe = len(rig.pipes)
     no = observer.size if observer is not None else 0
@@ -158,14 +160,18 @@ def closed_loop_step(rig: Rig, est: WindowedEstimator, law: LoopLaw, measured: s
     p_meas = _measure_pressure(xi[2] - rig.file.rig.atmospheric_pressure, sens)
     if observer is not None:
         ob_u, m, _ = observer.update(X[nx - no:], lvdt, p_meas, ca.DM(list(reference)))
-    es_next, outs = est.step([es[i] for i in range(ne)], m, CasadiOps)
+    if observer is not None:  # re-armed at moves: the configuration the observer last used
+        es_next, outs = est.step([es[i] for i in range(ne)], m, X[nx - 1], CasadiOps)
+    else:
+        es_next, outs = est.step([es[i] for i in range(ne)], m, CasadiOps)
     f_hat, valid = outs[0], outs[1]
     if oracle:
         # the true frequency is NaN where the excitation has none (NaN > 0 is false)
         f_in, v_in = ftrue, ca.if_else(ftrue > 0.0, 1.0, 0.0)
     else:
         f_in, v_in = f_hat, valid
-    cs_next, config, healthy = law.step(cs, f_in, v_in, lvdt, p_meas)
+    cs_next, config, healthy = law.step(cs, f_in, v_in, lvdt, p_meas,
+                                        ob_u if observer is not None else None)
     # the valves act on the command `delay` samples old
     acting = line[0] if delay else config
     line_next = [line[i] for i in range(1, delay)] + [config] if delay else []
@@ -238,6 +244,8 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     delay = int(round(cfg.valve_delay * est.cfg.sample_rate))
     pl = plant(rig, 1.0 / est.cfg.sample_rate)
     ob = None if oracle else loop_observer(design_rig or crig, lw, measured, est.cfg.sample_rate)
+    if ob is not None:
+        est = MoveAwareEstimator(rig.estimator, lw.safe)
     f, nx = closed_loop_step(rig, est, lw, measured, oracle, delay, cfg.valve_time, ob, ref)
     n = len(ex.t)
     out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy

@@ -1,0 +1,52 @@
+"""The Kalman measurement update both rig observers share (the transient law's, `transient`,
+and the base-motion observer, `observer`): the LVDT (x) and the spring gauge pressure (p_s),
+as deviations from the start-up reading, on a state whose rows 0 and 2 are x and p_s.
+
+Units: the observers' state is scaled (x mm, v cm/s, p_s and p_r kPa; SCALE).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+# state scaling: x (m), v (m/s), p_s (Pa), p_r (Pa) -> mm, cm/s, kPa, kPa; w, y (m) -> mm
+SCALE = np.array([1e-3, 1e-2, 1e3, 1e3])
+W_SCALE = 1e-3
+YD_SCALE = 1e-2  # ydot (m/s) -> cm/s
+
+
+def measurement_variances(sens) -> tuple[float, float]:
+    """(x, p_s) measurement noise variances in the scaled units (mm^2, kPa^2): the LVDT's stated
+    accuracy (or its quantisation), the pressure ADC's quantisation (its static accuracy is an
+    offset, removed by the start-up reference); 1 Pa^2 keeps an ideal ADC (bits = 0) from a
+    singular innovation covariance."""
+    lsb_x = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
+    lsb_p = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
+    var_x = max(sens.lvdt_accuracy**2, lsb_x**2 / 12) / SCALE[0] ** 2
+    var_p = max(lsb_p**2 / 12, 1.0) / SCALE[2] ** 2
+    return var_x, var_p
+
+
+def measurement_update(z, P, x_meas, p_meas, ref, Rm, x_limit: float, p_limit: float):
+    """(z_u, P_u, nis, plausible) (SX): the update with H = rows (x, p_s), K = P H^T S^-1,
+    P_u = P - K H P (built symmetric), nis = nu^T S^-1 nu. An implausible sample (NaN, beyond
+    the sensor's range) is skipped: z_u = z, P_u = P."""
+    n = z.numel()
+    dx, dp = x_meas - ref[0], p_meas - ref[1]
+    plaus = ca.logic_and(ca.fabs(dx) < x_limit, ca.fabs(dp) < p_limit)
+    nu0 = ca.if_else(plaus, dx / SCALE[0], 0.0) - z[0]
+    nu1 = ca.if_else(plaus, dp / SCALE[2], 0.0) - z[2]
+    S00, S01, S11 = P[0, 0] + Rm[0], P[0, 2], P[2, 2] + Rm[1]
+    idet = 1.0 / (S00 * S11 - S01 * S01)
+    i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
+    nis = nu0 * (i00 * nu0 + i01 * nu1) + nu1 * (i01 * nu0 + i11 * nu1)
+    PH0, PH1 = P[:, 0], P[:, 2]
+    K0, K1 = PH0 * i00 + PH1 * i01, PH0 * i01 + PH1 * i11
+    zu = ca.if_else(plaus, z + K0 * nu0 + K1 * nu1, z)
+    Pu = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            Pu[i, j] = ca.if_else(plaus, P[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j], P[i, j])
+            Pu[j, i] = Pu[i, j]
+    return zu, Pu, nis, plaus
