@@ -9,7 +9,7 @@ import pytest
 from pneugen.control.observer import BaseMotionObserver, augmented, design, steady_gain, van_loan
 from pneugen.estimators.windowed import WindowedEstimator
 from pneugen.sim.excitation import build_excitation
-from pneugen.sim.loop import controller_reference, fixed_schedule, loop_observer, run_fixed
+from pneugen.sim.loop import board_front, controller_reference, fixed_schedule, run_fixed
 from pneugen.control.laws import loop_law
 from pneugen.sim.scenario import load_scenario
 
@@ -84,8 +84,8 @@ def test_estimator_on_the_observer_ignores_the_free_ringing(rig, switched_run):
 
 def test_the_board_configuration_reads_through_the_observer(rig):
     law = loop_law(rig, 1000.0)
-    assert loop_observer(rig, law, "response", 1000.0) is not None
-    assert loop_observer(rig, law, "excitation", 1000.0) is None
+    assert board_front(rig, law, "response") is not None
+    assert board_front(rig, law, "excitation") is None
     direct = dataclasses.replace(rig, file=dataclasses.replace(
         rig.file, estimator=dataclasses.replace(rig.file.estimator, source="direct")))
-    assert loop_observer(direct, law, "response", 1000.0) is None
+    assert board_front(direct, law, "response") is None

@@ -28,6 +28,7 @@ import numpy as np
 from ..estimators.kernels import NumpyOps
 from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
+from ..config.timing import Timing
 from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
 
@@ -51,7 +52,7 @@ class SwitchingController:
         self.coeffs = [N.mod2_coefficients(rig, p.restriction) for p in self.pipes]
         self.n_N, self.n_D = N.mod2_layout_sizes()
         self.safe = self._safe_index()
-        self.dwell = math.floor(self.cfg.min_dwell * self.fs + 0.5)
+        self.dwell = Timing.of(rig, self.fs, self.cfg).min_dwell
 
     def _safe_index(self) -> int:
         if self.cfg.safe_pipe:
@@ -143,4 +144,14 @@ class SwitchingController:
 
     def best_pipe(self, f: float) -> int:
         """The rule without hysteresis, for one frequency (Hz)."""
-        return int(self._best(np.array([f]), NumpyOps)[0]) if len(self.pipes) > 1 else 0
+        return int(self.best_pipes(np.array([f]))[0])
+
+    def best_pipes(self, f: np.ndarray) -> np.ndarray:
+        """`best_pipe` over an array of frequencies (Hz), -1 where f is not finite."""
+        f = np.asarray(f, float)
+        ok = np.isfinite(f)
+        if len(self.pipes) == 1:
+            return np.where(ok, 0, -1)
+        with np.errstate(invalid="ignore"):
+            best = np.asarray(self._best(np.where(ok, f, 0.0), NumpyOps), float)
+        return np.where(ok, best.astype(int), -1)

@@ -21,7 +21,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..codegen.generate import check
+from ..codegen.generate import check, model_sources
+from ..config.timing import Timing
 from ..errors import ModelFileError, PneugenError
 from ..model.rigfile import Rig
 from ..toolchain import API_DIR, FIRMWARE_DIR, GENERATED, M4_FLAGS, WARN, run, tool
@@ -72,7 +73,7 @@ def validate(rig: Rig) -> None:
     if abs(fs - round(fs)) > 1e-9 or TIMER_HZ % round(fs):
         raise ModelFileError(f"{rig.source}: [estimator] sample_rate = {fs:g} Hz: the board's "
                              f"timer ({TIMER_HZ / 1e6:g} MHz) needs an integer divisor")
-    n = max(1, round(rig.file.firmware.startup_time * fs))
+    n = Timing.of(rig).startup
     if n * 2**s.lvdt_bits >= 2**24:
         raise ModelFileError(f"{rig.source}: [firmware] startup_time = "
                              f"{rig.file.firmware.startup_time:g} s: {n} readings of "
@@ -120,6 +121,19 @@ def build_image(rig: Rig, kind: str, gen_dir: Path = GENERATED, out_dir: Path = 
         for p in (elf, mp):
             os.replace(p, out_dir / p.name)
     return Image(kind, out_dir / elf.name, out_dir / mp.name, objs_final, usage, gsha, rig.sha256)
+
+
+def pil_image(rig: Rig) -> Path:
+    """The PIL image of this model: firmware/build/pneugen-pil.elf when generated/ is this
+    model's (`pneugen firmware build`), else built once from the model's own generated sources
+    (build/gen/<model sha>-<generator sha>/firmware/)."""
+    gen = model_sources(rig)
+    if gen == GENERATED:
+        return BUILD / "pneugen-pil.elf"
+    elf = gen / "firmware" / "pneugen-pil.elf"
+    if not elf.exists():
+        build_image(rig, "pil", gen, gen / "firmware", check_generated=False)
+    return elf
 
 
 def build_all(rig: Rig, gen_dir: Path = GENERATED, out_dir: Path = BUILD) -> dict[str, Image]:

@@ -20,6 +20,7 @@ from ..config.estimator import EstimatorConfig
 from ..config.rig import RigFile
 from ..config.schema import build, replace_checked
 from ..errors import ModelFileError
+from ..config.valves import moved_key_problem
 from ..util import read_input
 from . import symbols as S
 from .characteristic import LinearCharacteristic, PolynomialCharacteristic
@@ -111,13 +112,19 @@ class Rig:
 
     def with_controller(self, **changes) -> "Rig":
         """The same rig with other [controller] settings (e.g. law="paper"), checked."""
-        ctl = replace_checked(self.file.controller, "[controller]", self.source, **changes)
-        return dataclasses.replace(self, file=dataclasses.replace(self.file, controller=ctl))
+        return self._with_table("controller", changes)
+
+    def with_valves(self, **changes) -> "Rig":
+        """The same rig with other [valves] settings (e.g. delay=0.02), checked."""
+        return self._with_table("valves", changes)
+
+    def _with_table(self, name: str, changes: dict) -> "Rig":
+        t = replace_checked(getattr(self.file, name), f"[{name}]", self.source, **changes)
+        return dataclasses.replace(self, file=dataclasses.replace(self.file, **{name: t}))
 
     def with_estimator(self, **changes) -> "Rig":
         """The same rig with other [estimator] settings (e.g. kind="chirp"), checked."""
-        est = replace_checked(self.file.estimator, "[estimator]", self.source, **changes)
-        return dataclasses.replace(self, file=dataclasses.replace(self.file, estimator=est))
+        return self._with_table("estimator", changes)
 
     def with_damping(self, damping: float) -> "Rig":
         """The same rig with another structural damping of the air spring (N s/m), checked."""
@@ -158,6 +165,9 @@ def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> 
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ModelFileError(f"{source}: not valid TOML: {e}") from None
+    moved = moved_key_problem(table.get("controller", {}) if isinstance(table, dict) else {})
+    if moved:
+        raise ModelFileError(f"{source}: {moved}")
     f: RigFile = build(RigFile, table, source)
     ch = _characteristic(f, source)
     pipes = []

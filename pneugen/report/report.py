@@ -37,7 +37,7 @@ from .transmissibility import figure2, figure3, figure4a
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "models" / "scenarios"
-LOOP_SCENARIOS = ("fig8", "fig8_lvdt", "fig9", "fig9_lvdt", "iso8608_c")
+LOOP_SCENARIOS = ("fig8", "fig8_base", "fig9", "fig9_base", "chirp_down", "iso8608_c")
 ZETA = 0.05
 
 
@@ -174,8 +174,10 @@ def _section_loop(doc, rig: Rig, out: Path, fm, res: dict, claims: list) -> tupl
           f"(estimator-driven), oracle (the same controller on the true frequency), each passive "
           f"pipe, passive C_r,opt = {fm.Cr_opt:.3g}. rms and peak of the sprung-mass "
           f"displacement after the first second; wrong-side time: the open pipe is not the one "
-          f"the rule picks for the true frequency. `fig8`/`fig9` measure the base motion, the "
-          f"`_lvdt` variants the sprung mass as the paper's rig did.")
+          f"the rule picks for the true frequency. `fig8`/`fig9`/`chirp_down` measure what the "
+          f"board reads (the LVDT on the sprung mass and the spring pressure: the estimate "
+          f"comes from the base-motion observer), the `_base` variants the base motion (a rig "
+          f"with an actuator LVDT).")
     loop = {}
     for name in LOOP_SCENARIOS:
         sc = load_scenario(SCENARIOS / f"{name}.toml")
@@ -244,7 +246,7 @@ def _laws(doc, rig: Rig, log) -> dict:
     """Every law against every passive pipe and C_r,opt (`bench.laws`, without the delay sweep)."""
     log("report: valve laws (5 scenarios x 2 dampings)")
     rows = compare(rig)
-    doc.p(f"Estimator-driven, valves with a {rig.file.controller.valve_delay * 1e3:g} ms delay; "
+    doc.p(f"Estimator-driven, valves with a {rig.file.valves.delay * 1e3:g} ms delay; "
           "x after each scenario's settle time; zeta: structural damping of the soft "
           "configuration, stated in the controller's model. The valve-delay sweep and its plot: "
           "`pneugen bench laws`; the law: docs/laws.md.")
@@ -278,7 +280,7 @@ def _firmware(doc, rig: Rig, out: Path, log) -> dict:
                                                "instructions_per_step", "cpu_load_1khz_168mhz",
                                                "forbidden_symbols")}
         chain = []
-        for name in ("fig8", "fig9"):
+        for name in ("fig8_base", "fig9_base"):
             v = verify_chain(rig, SCENARIOS / f"{name}.toml", Path(fw["images"]["pil"]["elf"]))
             chain.append(v)
             doc.pre(format_chain(v))
@@ -316,7 +318,7 @@ def _claims_estimators(claims, tg):
 def _loop_targets(doc, res, loop, claims, c5):
     rows = []
     tgt = {}
-    for name in ("fig8", "fig9"):
+    for name in ("fig8_base", "fig9_base"):  # the estimator on the base motion vs the oracle
         for c in (0.0, c5):
             run, s = loop[(name, c)]
             a, o = s["modes"]["adaptive"], s["modes"]["oracle"]
@@ -328,7 +330,7 @@ def _loop_targets(doc, res, loop, claims, c5):
             tgt[f"{name}@{c:.0f}"] = {"rms_ratio": ratio, "switch_dt_max": worst, "pass": ok}
             rows.append([f"{name} @ {c:.0f} N s/m", f"{ratio:.3f}", f"{worst:.3f}",
                          "PASS" if ok else "FAIL"])
-    doc.h(2, "Targets: the estimator-driven loop against the oracle")
+    doc.h(2, "Targets: the estimator-driven loop against the oracle (base motion measured)")
     doc.table(["scenario", "rms adaptive / oracle (<= 1.05)", "worst switch-time difference s "
                "(<= 0.3)", "verdict"], rows)
     run9, _ = loop[("fig9", 0.0)]
@@ -355,18 +357,17 @@ def _loop_targets(doc, res, loop, claims, c5):
                            f"rms x adaptive {_fmt_mm(a)} mm, best passive pipe "
                            f"({best_passive[0]}) {_fmt_mm(best_passive[1])} mm, C_r,opt "
                            f"{_fmt_mm(opt)} mm"))
-    # LVDT-measured variants
-    for name in ("fig8_lvdt", "fig9_lvdt"):
+    # the board (LVDT and pressure, through the base-motion observer) against the base motion
+    for name in ("fig8", "fig9"):
         _, s = loop[(name, 0.0)]
-        base = loop[(name.replace("_lvdt", ""), 0.0)][1]
-        claims.append((f"Sec. 5 ({name}): the estimator on the LVDT signal of the sprung mass "
-                       f"drives the switching as well as on the excitation", "differs"
-                       if s["modes"]["adaptive"]["switches"] > 2 * max(1, base["modes"]["adaptive"]["switches"])
-                       else "reproduced",
-                       f"{s['modes']['adaptive']['switches']} switches (base-motion "
-                       f"measurement: {base['modes']['adaptive']['switches']}): after a switch the "
-                       f"sprung mass rings at the new natural frequency and the estimator follows "
-                       f"the ringing"))
+        base = loop[(f"{name}_base", 0.0)][1]
+        n_b, n_a = s["modes"]["adaptive"]["switches"], base["modes"]["adaptive"]["switches"]
+        claims.append((f"Sec. 5 ({name}): the estimator on the sprung mass's LVDT drives the "
+                       f"switching as well as on the excitation", "differs"
+                       if n_b > 2 * max(1, n_a) else "reproduced",
+                       f"{n_b} switches (base-motion measurement: {n_a}); the estimate comes "
+                       f"from the base-motion observer (control/observer.py), which explains the "
+                       f"free ringing after a move by the rig's own states"))
 
 
 def _transients(doc, rig, out, loop, c5, claims) -> list:

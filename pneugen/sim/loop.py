@@ -4,7 +4,7 @@ Every sample k (period dt = 1 / estimator sample rate):
   1. the measured channel m_k = ADC(x_k + n_k) (LVDT on the sprung mass) or ADC(y_k + n_k);
   2. the estimator step on m_k -> f_hat_k, valid_k;
   3. the controller step -> the pipe to open (oracle: on the true excitation frequency);
-  4. the valves move toward it (linearly over valve_time, or at once), C_r = sum open C_j;
+  4. the valves move toward it (linearly over [valves] travel, or at once), C_r = sum open C_j;
   5. the plant advances from t_k to t_k+1 (SDIRK3, `sim.plant`), C_r ramping within the step.
 
 Modes: `adaptive`, `oracle`, `passive:<pipe>`, `passive:optimal` (C_r,opt), `scheduled` (the
@@ -15,20 +15,25 @@ range stops at the end of that block with a message and keeps what it computed.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from ..control.laws import LoopLaw, loop_law, valve_targets
-from ..control.observer import BaseMotionObserver
-from ..estimators.excitation import MoveAwareEstimator
+from ..config.timing import Timing, samples
+from ..control.board import BoardFront
+from ..control.laws import LoopLaw, loop_law
 from ..estimators.windowed import CasadiOps, WindowedEstimator
+from ..identify.mass import reading_from_counts, startup_counts
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from .excitation import ExcitationSeries
+from .harness import REC, Harness, exogenous, harness
 from .plant import AssumptionReport, assumption_monitor, plant
+from ..model.sensors import lvdt_adc, pressure_adc
 
 BLOCK = 5000
 
@@ -99,7 +104,7 @@ def truncate_at_height_limit(rig: Rig, r: "LoopResult") -> "LoopResult":
     k, msg = height_violation(rig, r.t, r.x, r.y)
     if k is not None:
         r.stopped = msg
-        for name in ("t", "y", "x", "C_r", "pipe", "f_hat", "valid", "f_true", "healthy"):
+        for name in ("t", "y", "x", "C_r", "pipe", "f_hat", "valid", "f_true", "healthy", "v"):
             v = getattr(r, name)
             if v is not None:
                 setattr(r, name, v[:k])
@@ -107,90 +112,114 @@ def truncate_at_height_limit(rig: Rig, r: "LoopResult") -> "LoopResult":
     return r
 
 
-def _measure(v, sens):
-    """LVDT ADC in CasADi: clip to +-range and round to the LSB."""
-    if sens.lvdt_bits <= 0:
-        return v
-    lsb = 2 * sens.lvdt_range / 2**sens.lvdt_bits
-    q = ca.floor((v + sens.lvdt_range) / lsb + 0.5)
-    return ca.fmin(ca.fmax(q, 0.0), 2**sens.lvdt_bits - 1) * lsb - sens.lvdt_range
+def config_masks(law: LoopLaw, config):
+    """The valve mask of a (symbolic) configuration index."""
+    return sum(ca.if_else(config == k, float(m), 0.0) for k, m in enumerate(law.valves))
 
 
-def _measure_pressure(p_gauge, sens):
-    """Pressure-gauge ADC in CasADi: 0 .. pressure_range, rounded to the LSB."""
-    if sens.pressure_bits <= 0:
-        return p_gauge
-    lsb = sens.pressure_range / 2**sens.pressure_bits
-    q = ca.floor(p_gauge / lsb + 0.5)
-    return ca.fmin(ca.fmax(q, 0.0), 2**sens.pressure_bits - 1) * lsb
-
-
-def closed_loop_step(rig: Rig, est: WindowedEstimator | MoveAwareEstimator, law: LoopLaw, measured: str,
-                     oracle: bool, delay: int = 0, valve_time: float = 0.0,
-                     observer: BaseMotionObserver | None = None, reference=(0.0, 0.0)
-                     ) -> tuple[ca.Function, int]:
-    """One sample of the closed loop as a CasADi Function.
-
-    state = [xi (4), estimator state, law state, valve command delay line (delay), valve
-    openings (n_pipes), base-motion observer state (with `observer`)]
-    observer: measured = "response" only; the estimator then reads the observer's y_hat
-    (`control.observer`) instead of the LVDT, through `est` = a MoveAwareEstimator (re-armed at
-    every move); reference: (x, p_gauge) of the start-up reading
-    inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
-    outputs: state_next, (x_k, p_s, p_r, f_hat_k, valid_k, configuration acting at k, C_r at the
-    step start, v_k, the law's health (1 for the paper law))
-    """
-    dt = 1.0 / est.cfg.sample_rate
-    pl = plant(rig, dt)
-    ne = len(est.initial_state())
-    nc = len(law.state0)
-    npipe = len(rig.pipes)
-    no = observer.size if observer is not None else 0
-    nx = 4 + ne + nc + delay + npipe + no
-    X = ca.SX.sym("state", nx)
-    y0, yd0, y1, yd1, nz, ftrue = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "n", "f_true"))
-    xi = X[0:4]
-    es = X[4:4 + ne]
-    cs = X[4 + ne:4 + ne + nc]
-    line = X[4 + ne + nc:4 + ne + nc + delay]
-    op = X[4 + ne + nc + delay:4 + ne + nc + delay + npipe]
+def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bool,
+                      front: BoardFront | None = None, reference=(0.0, 0.0)
+                      ) -> tuple[ca.Function, int]:
+    """The Python controller behind the counts interface: (state, counts [measured, LVDT,
+    pressure], f_true) -> (state_next, [valve mask, f_hat, valid, configuration, healthy]).
+    Counts -> SI is `model.sensors.Adc.to_si` (the C API's constants come from it too).
+    front: the board's front end (`control.board`: the estimate from the base-motion observer
+    on the LVDT and the pressure, against the start-up `reference`) instead of `est` on the
+    measured channel."""
+    ne, nc = (front.size if front is not None else est.layout.size), len(law.state0)
+    X = ca.SX.sym("ctl", ne + nc)
+    q = ca.SX.sym("counts", 3)
+    ftrue = ca.SX.sym("f_true")
     sens = rig.file.sensors
-    lvdt = _measure(xi[0] + (nz if measured == "response" else 0.0), sens)
-    m = lvdt if measured == "response" else _measure(y0 + nz, sens)
-    p_meas = _measure_pressure(xi[2] - rig.file.rig.atmospheric_pressure, sens)
-    if observer is not None:
-        ob_u, m, _ = observer.update(X[nx - no:], lvdt, p_meas, ca.DM(list(reference)))
-    if observer is not None:  # re-armed at moves: the configuration the observer last used
-        es_next, outs = est.step([es[i] for i in range(ne)], m, X[nx - 1], CasadiOps)
+    la, pa = lvdt_adc(sens), pressure_adc(sens)
+    m, lvdt = la.to_si(q[0], ca.if_else), la.to_si(q[1], ca.if_else)
+    p_meas = pa.to_si(q[2], ca.if_else)
+    if front is None:
+        es_next, outs = est.step([X[i] for i in range(ne)], m, CasadiOps)
+        f_hat, valid, shared = outs[0], outs[1], None
     else:
-        es_next, outs = est.step([es[i] for i in range(ne)], m, CasadiOps)
-    f_hat, valid = outs[0], outs[1]
+        ctx, f_hat, valid = front.sense(X[:ne], lvdt, p_meas, reference)
+        shared = front.shared(ctx)
     if oracle:
         # the true frequency is NaN where the excitation has none (NaN > 0 is false)
         f_in, v_in = ftrue, ca.if_else(ftrue > 0.0, 1.0, 0.0)
     else:
         f_in, v_in = f_hat, valid
-    cs_next, config, healthy = law.step(cs, f_in, v_in, lvdt, p_meas,
-                                        ob_u if observer is not None else None)
-    # the valves act on the command `delay` samples old
-    acting = line[0] if delay else config
-    line_next = [line[i] for i in range(1, delay)] + [config] if delay else []
-    C = [p.restriction for p in rig.pipes]
-    C_start = sum(op[j] * C[j] for j in range(npipe))
-    rate = 1.0 if valve_time <= 0 else min(1.0, dt / valve_time)
-    op_next = []
-    for j, target in enumerate(valve_targets(law.valves, acting, npipe)):
-        op_next.append(op[j] + ca.fmin(ca.fmax(target - op[j], -rate), rate))
-    C_end = sum(op_next[j] * C[j] for j in range(npipe))
-    xi_next = pl.step(xi, y0, yd0, y1, yd1, C_start, C_end)
-    ob_next = [observer.predict(ob_u, acting)] if observer is not None else []
-    state_next = ca.vertcat(xi_next, *es_next, cs_next, *line_next, *op_next, *ob_next)
-    f = ca.Function("pneugen_loop_step", [X, y0, yd0, y1, yd1, nz, ftrue],
-                    [state_next, ca.vertcat(xi[0], xi[2], xi[3], f_hat, valid, acting, C_start,
-                                            xi[1], healthy)],
+    cs_next, config, healthy = law.step(X[ne:], f_in, v_in, lvdt, p_meas, shared)
+    out = ca.vertcat(config_masks(law, config), f_hat, valid, config, healthy)
+    fr_next = ca.vertcat(*es_next) if front is None else front.commit(X[:ne], ctx, config)
+    f = ca.Function("pneugen_python_controller", [X, q, ftrue], [ca.vertcat(fr_next, cs_next), out],
+                    ["state", "counts", "f_true"], ["state_next", "out"])
+    return f, ne + nc
+
+
+def c_equivalent(rig: Rig) -> Rig:
+    """The rig as the generated C runs it: the estimator on the measured channel ([estimator]
+    source = "direct"); the board's front end (`control.board`) is not generated to C yet."""
+    est = dataclasses.replace(rig.file.estimator, source="direct")
+    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, estimator=est))
+
+
+def board_front(design_rig: Rig, law: LoopLaw, measured: str | None) -> BoardFront | None:
+    """The board's front end where the loop measures the response (the board's configuration)
+    and [estimator] source = "observer": the base-motion observer of the model file's rig for
+    the law's configurations; else None (the estimator reads the measured channel)."""
+    if measured != "response" or design_rig.file.estimator.source != "observer":
+        return None
+    return BoardFront(design_rig, law.restrictions, law.safe, design_rig.file.estimator,
+                      Timing.of(design_rig).valve_delay)
+
+
+class PythonCounts:
+    """The Python controller (`python_controller`) one sample at a time: the controller
+    interface of `sim.harness.run_loop`, step(counts) -> (mask, f_hat, valid, healthy)."""
+
+    def __init__(self, rig: Rig, oracle: bool = False, controller_rig: Rig | None = None,
+                 law: str | None = None, design_rig: Rig | None = None,
+                 measured: str | None = None):
+        self.est = WindowedEstimator(rig.estimator)
+        crig = controller_rig or rig
+        ref = controller_reference(rig)
+        self.law = loop_law(crig, self.est.cfg.sample_rate, law, reference=ref,
+                            design_rig=design_rig)
+        self.front = None if oracle else board_front(design_rig or crig, self.law, measured)
+        self.f, self.size = python_controller(rig, self.est, self.law, oracle, self.front, ref)
+        self.state = self.initial_state()
+        self.f_true = math.nan
+
+    def initial_state(self) -> np.ndarray:
+        est = self.est if self.front is None else self.front
+        return np.concatenate([est.initial_state(), self.law.state0])
+
+    def step(self, counts) -> tuple[int, float, bool, float]:
+        st, out = self.f(self.state, counts, self.f_true)
+        self.state = np.array(st).ravel()
+        o = np.array(out).ravel()
+        return int(o[0]), float(o[1]), bool(o[2] > 0.5), float(o[4])
+
+
+def closed_loop_step(hs: Harness, ctl: ca.Function, nctl: int, law: LoopLaw
+                     ) -> tuple[ca.Function, int]:
+    """One sample of the closed loop as a CasADi Function: harness.sense -> counts ->
+    controller -> valve mask -> harness.advance (the Functions inlined).
+
+    state = [harness state h, controller state]
+    inputs: y_k, yd_k, y_k+1, yd_k+1, noise_k, f_true_k
+    outputs: state_next, the record of sample k (`sim.harness.REC`: x, v, p_s, p_r, C_r at the
+    step start, the acting mask, f_hat, valid, the law's health (1 for the paper law))
+    """
+    nh = hs.size
+    X = ca.SX.sym("state", nh + nctl)
+    u = [ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "n", "f_true")]
+    h, cs, exo = X[:nh], X[nh:], ca.vertcat(*u[:5])
+    counts = hs.sense(h, exo)
+    cs_next, out = ctl(cs, counts, u[5])
+    h_next, diag = hs.advance(h, exo, out[0])
+    f = ca.Function("pneugen_loop_step", [X, *u],
+                    [ca.vertcat(h_next, cs_next), ca.vertcat(h[0:4], diag, out[1], out[2], out[4])],
                     ["state", "y0", "yd0", "y1", "yd1", "noise", "f_true"],
                     ["state_next", "out"])
-    return f, nx
+    return f, nh + nctl
 
 
 def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
@@ -201,86 +230,67 @@ def _block_function(f: ca.Function, nx: int, m: int) -> ca.Function:
     return ca.Function(f"loop_block_{m}", ins, [states[:, -1], outs])
 
 
-def _initial_loop_state(rig, est, law: LoopLaw, pl, delay: int,
-                        observer: BaseMotionObserver | None = None) -> np.ndarray:
-    op = np.array([1.0 if law.valves[law.safe] & (1 << j) else 0.0
-                   for j in range(len(rig.pipes))])
-    ob = observer.initial_state() if observer is not None else []
-    return np.concatenate([pl.x0, est.initial_state(), law.state0, np.full(delay, law.safe), op,
-                           ob])
+def loop_harness(rig: Rig, measured: str, plant_delay: float | None = None) -> Harness:
+    """The rig side of the loop: the rig file's valves (travel; delay, unless the plant's own
+    `plant_delay`, s, is given) at the estimator's rate."""
+    fs = rig.estimator.sample_rate
+    delay = Timing.of(rig).valve_delay if plant_delay is None else samples(plant_delay, fs)
+    return harness(rig, 1.0 / fs, delay, rig.file.valves.travel, measured)
 
 
-def loop_observer(design_rig: Rig, law: LoopLaw, measured: str, sample_rate: float
-                  ) -> BaseMotionObserver | None:
-    """The base-motion observer the estimator reads through: on the board's configuration
-    (measured = "response") with [estimator] source = "observer", designed from the model file
-    for the law's configurations; else None (the estimator reads the measured channel)."""
-    if measured != "response" or design_rig.file.estimator.source != "observer":
-        return None
-    return BaseMotionObserver(design_rig, law.restrictions, design_rig.file.estimator,
-                              sample_rate, law.safe)
+def loop_result(rig: Rig, ex: ExcitationSeries, rec: np.ndarray, mode: str, valves: list,
+                safe: int, seconds: float) -> LoopResult:
+    """A `LoopResult` from the records of `sim.harness.run_loop` or the C driver (cut where
+    the height left its valid range); the acting mask read back as its configuration."""
+    m = len(rec)
+    pipe = np.full(m, safe, int)
+    for k, v in reversed(list(enumerate(valves))):
+        pipe[rec[:, 5] == v] = k
+    r = LoopResult(mode=mode, t=ex.t[:m], y=ex.y[:m], x=rec[:, 0], pressures=rec[:, 2:4],
+                   C_r=rec[:, 4], pipe=pipe, f_hat=rec[:, 6], valid=rec[:, 7] > 0.5,
+                   f_true=ex.f_true[:m], seconds=seconds, v=rec[:, 1], healthy=rec[:, 8] > 0.5)
+    return truncate_at_height_limit(rig, r)
 
 
 def controller_reference(rig: Rig) -> tuple[float, float]:
     """(x, p_gauge) of the quantised start-up reading (what the firmware's observer references)."""
-    from ..identify.mass import reading_from_counts, startup_counts
-
     p, z = reading_from_counts(rig, *startup_counts(rig))
     return z - rig.z0, p
 
 
 def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
                controller_rig: Rig | None = None, progress=None, law: str | None = None,
-               design_rig: Rig | None = None) -> LoopResult:
+               design_rig: Rig | None = None, plant_delay: float | None = None) -> LoopResult:
     """Adaptive (estimator-driven) or oracle loop over the whole excitation. law: "paper" or
     "transient" (default: the controller rig's [controller] law); design_rig: the model file the
-    transient law was generated from (default the controller's rig)."""
+    transient law was generated from (default the controller's rig); plant_delay: the plant's
+    valve delay, s (default the rig file's [valves] delay)."""
     t0 = time.perf_counter()
-    est = WindowedEstimator(rig.estimator)
-    crig = controller_rig or rig
-    cfg = crig.file.controller
-    ref = controller_reference(rig)
-    lw = loop_law(crig, est.cfg.sample_rate, law, reference=ref, design_rig=design_rig)
-    delay = int(round(cfg.valve_delay * est.cfg.sample_rate))
-    pl = plant(rig, 1.0 / est.cfg.sample_rate)
-    ob = None if oracle else loop_observer(design_rig or crig, lw, measured, est.cfg.sample_rate)
-    if ob is not None:
-        est = MoveAwareEstimator(rig.estimator, lw.safe)
-    f, nx = closed_loop_step(rig, est, lw, measured, oracle, delay, cfg.valve_time, ob, ref)
-    n = len(ex.t)
-    out = np.empty((9, n))  # x, p_s, p_r, f_hat, valid, pipe, C0, v, healthy
-    state = _initial_loop_state(rig, est, lw, pl, delay, ob)
-    stopped = None
+    pc = PythonCounts(rig, oracle, controller_rig, law, design_rig, measured)
+    lw = pc.law
+    hs = loop_harness(rig, measured, plant_delay)
+    f, nx = closed_loop_step(hs, pc.f, pc.size, lw)
+    exo = exogenous(ex)
+    n = exo.shape[1]
+    rec = np.empty((len(REC), n))
+    state = np.concatenate([hs.initial_state(lw.valves[lw.safe]), pc.initial_state()])
     blk = _block_function(f, nx, BLOCK)
-    y_next = np.append(ex.y[1:], ex.y[-1])
-    yd_next = np.append(ex.yd[1:], ex.yd[-1])
     ftrue = np.where(np.isfinite(ex.f_true), ex.f_true, np.nan)
     last = n
     for i0 in range(0, n, BLOCK):
         i1 = min(i0 + BLOCK, n)
-        m = i1 - i0
-        F = blk if m == BLOCK else _block_function(f, nx, m)
-        fin, o = F(state, ex.y[None, i0:i1], ex.yd[None, i0:i1], y_next[None, i0:i1],
-                   yd_next[None, i0:i1], ex.noise[None, i0:i1], ftrue[None, i0:i1])
+        F = blk if i1 - i0 == BLOCK else _block_function(f, nx, i1 - i0)
+        fin, o = F(state, *(exo[j, None, i0:i1] for j in range(5)), ftrue[None, i0:i1])
         state = np.array(fin).ravel()
-        out[:, i0:i1] = np.array(o)
+        rec[:, i0:i1] = np.array(o)
         if progress:
             progress(i1 / n)
-        k, msg = height_violation(rig, ex.t[i0:i1], out[0, i0:i1], ex.y[i0:i1])
-        if k is not None:
-            last, stopped = i0 + k, msg
+        if height_violation(rig, ex.t[i0:i1], rec[0, i0:i1], ex.y[i0:i1])[0] is not None:
+            last = i1  # stop at the end of this block (`loop_result` cuts at the sample)
             break
-    x = out[0]
-    xi_all = np.column_stack([out[0], out[7], out[1], out[2]])
-    outs = {"f_hat": out[3], "valid": out[4], "pipe": out[5], "C0": out[6]}
-    sl = slice(0, last)
-    res = LoopResult(mode="oracle" if oracle else "adaptive", t=ex.t[sl], y=ex.y[sl], x=x[sl],
-                     pressures=xi_all[sl, 2:4], C_r=outs["C0"][sl],
-                     pipe=outs["pipe"][sl].astype(int), f_hat=outs["f_hat"][sl],
-                     valid=outs["valid"][sl] > 0.5, f_true=ex.f_true[sl],
-                     seconds=time.perf_counter() - t0, stopped=stopped, v=xi_all[sl, 1],
-                     healthy=out[8, sl] > 0.5)
-    res.assumptions = assumption_monitor(rig, res.t, xi_all[sl], res.y, res.C_r,
+    res = loop_result(rig, ex, rec[:, :last].T, "oracle" if oracle else "adaptive", lw.valves,
+                      lw.safe, time.perf_counter() - t0)
+    res.assumptions = assumption_monitor(rig, res.t, res.states(), res.y, res.C_r,
                                          _diameters(rig, res.pipe))
     return res
 
