@@ -128,7 +128,7 @@ def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float) -> OmegaPoly:
 def _horner(coeffs, x):
     acc = 0.0
     for c in coeffs:
-        acc = acc * x + float(c)
+        acc = acc * x + (c if isinstance(c, ca.SX) else float(c))
     return acc
 
 
@@ -264,6 +264,19 @@ def _sel_mat(idx, mats, symmetric: bool = False):
     return M
 
 
+def selected_poly(polys, idx, rows=None) -> OmegaPoly:
+    """The OmegaPoly of configuration idx (symbolic): every coefficient an if_else chain over
+    the configurations' (same degrees: one model, different C_r); rows: the states kept."""
+    def pick(arrs):
+        return [_sel(idx, [float(a[k]) for a in arrs]) for k in range(len(arrs[0]))]
+
+    p0 = polys[0]
+    rows = range(len(p0.num_r)) if rows is None else rows
+    return OmegaPoly(p0.omega_ref, pick([p.den_r for p in polys]), pick([p.den_i for p in polys]),
+                     [pick([p.num_r[i] for p in polys]) for i in rows],
+                     [pick([p.num_i[i] for p in polys]) for i in rows])
+
+
 def _rot_pow(c, s, n: int):
     """(cos n theta, sin n theta) from (cos theta, sin theta) by binary powering."""
     rc, rs = None, None
@@ -393,16 +406,19 @@ class TransientLaw:
 
     def _frequency_floor(self, omega, w, target, P_t, Pis):
         """The free energy an error of the estimated frequency fakes: with omega off by the
-        relative `frequency_uncertainty` delta the target's forced response is off by
-        s = (Pi_t(omega (1 + delta)) - Pi_t(omega)) w, a residual no move removes:
-        J_f = s^T P_t s."""
+        relative `frequency_uncertainty` delta the target's forced displacement is off by
+        s = (X_t(omega (1 + delta)) - X_t(omega)) w (the x row of Pi_t), a residual no move
+        removes: J_f = P_t[x, x] s^2. (X_t's coefficients are selected by the target, then
+        evaluated once.)"""
         delta = self.cfg.frequency_uncertainty
         if delta <= 0:
             return 0.0
         n = self.d.n_pipes
-        shifted = [self._pi(poly, omega * (1.0 + delta)) for poly in self.d.polys[:n]]
-        s = ca.mtimes(_sel(target, shifted) - _sel(target, Pis[:n]), w)
-        return ca.mtimes(s.T, ca.mtimes(P_t, s))
+        poly = selected_poly(self.d.polys[:n], target, rows=(0,))
+        (re, im), = pi_matrix(poly, omega * (1.0 + delta), self.d.row_scale)
+        now = _sel(target, Pis[:n])
+        s = (re - now[0, 0]) * w[0] + (im - now[0, 1]) * w[1]
+        return P_t[0, 0] * s * s
 
     def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy, omega):
         """The configuration the law wants: the predicted free energy J of every configuration
