@@ -89,3 +89,75 @@ def test_the_board_configuration_reads_through_the_observer(rig):
     direct = dataclasses.replace(rig, file=dataclasses.replace(
         rig.file, estimator=dataclasses.replace(rig.file.estimator, source="direct")))
     assert board_front(direct, law, "response") is None
+
+
+def _run_front_estimator(cfg, y, config, noise_floor=None):
+    import casadi as ca
+
+    from pneugen.estimators.excitation import MoveAwareEstimator
+    from pneugen.estimators.windowed import CasadiOps
+
+    ma = MoveAwareEstimator(cfg, int(config[0]))
+    X, yy, c = ca.SX.sym("X", ma.size), ca.SX.sym("y"), ca.SX.sym("c")
+    new, outs = ma.step([X[i] for i in range(ma.size)], yy, c, CasadiOps, noise_floor)
+    F = ca.Function("f", [X, yy, c], [ca.vertcat(*new), outs[0], outs[1]]).mapaccum(len(y))
+    _, f, v = F(ma.initial_state(), np.asarray(y)[None, :], np.asarray(config, float)[None, :])
+    return np.array(f).ravel(), np.array(v).ravel() > 0.5
+
+
+def test_estimate_is_held_through_a_move_and_its_transient(rig):
+    """A 3 Hz tone with a 4.6 Hz burst in the 80 ms after each of a few moves (what a move's
+    transient does to y_hat): re-armed, the estimate stays valid and on the tone; the plain
+    estimator is pulled off it."""
+    fs = 1000.0
+    t = np.arange(int(12 * fs)) / fs
+    y = 1e-3 * np.sin(2 * np.pi * 3.0 * t)
+    config = np.zeros_like(t)
+    for k, tm in enumerate((4.0, 6.0, 8.0)):
+        config[t >= tm] = (k + 1) % 2
+        burst = (t >= tm) & (t < tm + 0.08)
+        y[burst] += 0.5e-3 * np.sin(2 * np.pi * 4.6 * (t[burst] - tm))
+    f_plain = WindowedEstimator(rig.estimator).run_compiled(y).f_hat
+    f, v = _run_front_estimator(rig.estimator, y, config)
+    after = (t >= 4.0) & (t < 10.0)
+    assert np.all(v[after])
+    assert np.max(np.abs(f[after] / 3.0 - 1)) < 0.02
+    assert np.max(np.abs(f_plain[after] / 3.0 - 1)) > 0.02
+
+
+def test_noise_floor_keeps_filtered_noise_from_being_a_frequency(rig):
+    """y_hat of an unexcited rig is smooth filtered noise: its second differences say "no
+    noise", so without the observer's floor the estimator reports frequencies from it."""
+    d = design(rig, [p.restriction for p in rig.pipes])
+    assert all(v > 0 for v in d.y_noise)
+    ob = BaseMotionObserver(rig, [p.restriction for p in rig.pipes])
+    rng = np.random.default_rng(7)
+    n = 20000
+    x = rng.normal(0.0, np.sqrt(5e-9), n)
+    p = np.full(n, rig.static_gauge_pressure)
+    ref = (0.0, rig.static_gauge_pressure)
+    cfg = np.zeros(n)
+    y_hat, _ = ob.run(x, p, ref, cfg)
+    _, v_floor = _run_front_estimator(rig.estimator, y_hat, cfg, d.y_noise[0])
+    _, v_none = _run_front_estimator(rig.estimator, y_hat, cfg)
+    assert np.mean(v_floor[5000:]) < 0.05
+    assert np.mean(v_none[5000:]) > np.mean(v_floor[5000:])
+
+
+def test_front_end_propagates_the_configuration_acting_after_the_valve_delay(rig):
+    import casadi as ca
+
+    from pneugen.control.board import BoardFront
+
+    fr = BoardFront(rig, [p.restriction for p in rig.pipes], 0, rig.estimator, 10)
+    S = ca.SX.sym("S", fr.size)
+    c = ca.SX.sym("c")
+    ctx, _, _ = fr.sense(S, 0.0, rig.static_gauge_pressure, (0.0, rig.static_gauge_pressure))
+    step = ca.Function("s", [S, c], [fr.commit(S, ctx, c)])
+    st = np.array(fr.initial_state())
+    last = fr.est.size + fr.observer.size - 1  # the configuration the observer propagated with
+    seen = []
+    for k in range(15):
+        st = np.array(step(st, 1.0)).ravel()
+        seen.append(st[last])
+    assert seen[:10] == [0.0] * 10 and seen[10:] == [1.0] * 5

@@ -19,3 +19,7 @@ class SensorsConfig:
     pressure_bits: int = param("", in_range(1, 24), default=12, doc="ADC bits on the pressure")
     pressure_accuracy: float = param("Pa", in_range(0, 1e5), default=1500.0,
                                      doc="static pressure reading error (std, 0.25 % FS)")
+    base_lvdt: bool = param("", default=False,
+                            doc="the rig has a second LVDT on the actuator (the base motion y; "
+                                "same range and bits as the sprung mass's): what the `*_base` "
+                                "scenarios (measured = excitation) assume; the board has none")

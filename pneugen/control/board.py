@@ -19,6 +19,7 @@ from ..estimators.excitation import MoveAwareEstimator
 from ..estimators.windowed import CasadiOps
 from ..model.rigfile import Rig
 from .observer import BaseMotionObserver
+from .transient import _sel
 
 BIG = 1e9
 
@@ -51,7 +52,9 @@ class BoardFront:
         obs = S[ne:ne + no]
         upd, y_hat, _ = self.observer.update(obs, lvdt, p_meas, ca.DM(list(ref)))
         # a move is a change of the configuration the observer last propagated with
-        es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, obs[no - 1], CasadiOps)
+        floor = _sel(obs[no - 1], list(self.observer.d.y_noise))
+        es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, obs[no - 1], CasadiOps,
+                                      floor)
         return (upd, es_next), outs[0], outs[1]
 
     def shared(self, context):

@@ -28,6 +28,7 @@ once the acting configuration is known); every matrix comes from the model file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -55,6 +56,7 @@ class ObserverDesign:
     Qd: tuple  # per configuration, 6x6 process noise per sample
     Rm: np.ndarray  # measurement noise variances (2): x (mm^2), p_s (kPa^2)
     move_uncertainty: float  # std of p_r after a move, per kPa of p_s - p_r
+    y_noise: tuple  # per configuration: white-equivalent variance of y_hat's error (m^2)
     x_limit: float  # plausible |LVDT deviation| (m)
     p_limit: float  # plausible |pressure deviation| (Pa)
 
@@ -93,9 +95,28 @@ def design(rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
     qm = cfg.observer_model_noise
     Qc = np.diag([qm, qm, qm, qm, 0.0, cfg.observer_base_noise / YD_SCALE**2])
     Ads, Qds = zip(*(van_loan(augmented(rig, float(c)), Qc, dt) for c in restrictions))
-    return ObserverDesign(tuple(float(c) for c in restrictions), dt, Ads, Qds,
-                          np.array(measurement_variances(sens)), cfg.observer_move_uncertainty,
-                          sens.lvdt_range, sens.pressure_range)
+    d = ObserverDesign(tuple(float(c) for c in restrictions), dt, Ads, Qds,
+                       np.array(measurement_variances(sens)), cfg.observer_move_uncertainty,
+                       (), sens.lvdt_range, sens.pressure_range)
+    w_tr = math.sqrt(N.value(rig, "omega_tr_sq"))  # where the valve decision is made
+    return dataclasses.replace(d, y_noise=tuple(y_noise(d, k, w_tr) for k in range(len(Ads))))
+
+
+def y_noise(d: ObserverDesign, k: int, omega: float) -> float:
+    """The white-equivalent variance (m^2 per sample) of y_hat's error in configuration k at
+    the angular frequency omega: its spectral density there,
+    S = [(e^{i omega dt} I - F)^-1 Sigma (e^{i omega dt} I - F)^-H]_yy, with the steady-state
+    filter's error dynamics F = (I - K H) Ad and its driving covariance
+    Sigma = (I - K H) Qd (I - K H)^T + K R K^T. The windowed estimator's kernels are narrow-band
+    around the tone, so this, not the per-sample variance, is the noise its SNR test must see."""
+    H = np.zeros((2, NZO))
+    H[0, 0] = H[1, 2] = 1.0
+    K = steady_gain(d, k)
+    G = np.eye(NZO) - K @ H
+    F = G @ d.Ad[k]
+    Sig = G @ d.Qd[k] @ G.T + K @ np.diag(d.Rm) @ K.T
+    M = np.linalg.inv(np.exp(1j * omega * d.dt) * np.eye(NZO) - F)
+    return float(np.real(M @ Sig @ M.conj().T)[4, 4]) * W_SCALE**2
 
 
 def steady_gain(d: ObserverDesign, k: int) -> np.ndarray:

@@ -42,7 +42,7 @@ class MoveAwareEstimator:
         self._active = [k * m + lay.chain_fields.index("active") for k in range(lay.K)]
         base = lay.K * m
         self._g = {name: base + lay.global_fields.index(name)
-                   for name in ("f_out", "valid", "since_valid")}
+                   for name in ("f_out", "valid", "since_valid", "noise")}
 
     @property
     def size(self) -> int:
@@ -51,12 +51,18 @@ class MoveAwareEstimator:
     def initial_state(self) -> list[float]:
         return self.est.initial_state() + [self.initial_config, BIG, 0.0, 0.0, BIG]
 
-    def step(self, state: list, y, config, ops=NumpyOps):
+    def step(self, state: list, y, config, ops=NumpyOps, noise_floor=None):
         """One sample: (new_state, [f_hat, valid]). config: the configuration that acted over the
-        last sample (a move is a change of it)."""
+        last sample (a move is a change of it); noise_floor: the input's white-equivalent noise
+        variance is at least this (the observer's y_hat is smooth: its second differences, from
+        which the estimator tracks its noise, do not show its in-band error)."""
         n = self.est.layout.size
         last, since, f_hold, v_hold, since_est = state[n:n + 5]
-        new, outs = self.est.step(list(state[:n]), y, ops)
+        est_state = list(state[:n])
+        if noise_floor is not None:
+            k = self._g["noise"]
+            est_state[k] = ops.fmax(est_state[k], noise_floor)
+        new, outs = self.est.step(est_state, y, ops)
         f_est, v_est = outs[0], outs[1]
         moved = config != last
         # the output of the moment of the move (the previous sample's) is what is held

@@ -187,8 +187,13 @@ def run_scenario(rig: Rig, sc: Scenario, modes=None, damping: float | None = Non
                 show(1.0)
         r.mode = m
         results[m] = r
-    return ScenarioRun(rig, sc, ex, results, want, math.sqrt(N.value(rig, "omega_tr_sq")) /
-                       (2 * math.pi), rig.file.air_spring.damping, time.perf_counter() - t0)
+    run = ScenarioRun(rig, sc, ex, results, want, math.sqrt(N.value(rig, "omega_tr_sq")) /
+                      (2 * math.pi), rig.file.air_spring.damping, time.perf_counter() - t0)
+    if sc.file.loop.measured == "excitation" and not rig.file.sensors.base_lvdt:
+        run.notes.append("measured = excitation: the estimator reads the base motion, which "
+                         "needs an actuator LVDT ([sensors] base_lvdt = false: this rig has "
+                         "none; the board's configuration is measured = response)")
+    return run
 
 
 def summary_json(run: ScenarioRun) -> dict:
@@ -267,4 +272,5 @@ def format_table(run: ScenarioRun) -> str:
                      f"{d['switches']:>9d} {ws:>13}" + (f"  {d['stopped']}" if d["stopped"] else ""))
         for msg in d["assumptions"]:
             lines.append(f"{'':<18} ! {msg}")
+    lines += [f"note: {n}" for n in run.notes]
     return "\n".join(lines)
