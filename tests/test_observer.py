@@ -3,14 +3,18 @@ pressure and the valve state, so that the frequency estimator does not follow th
 
 import dataclasses
 
+import casadi as ca
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
+from pneugen.control.board import BoardFront
+from pneugen.control.laws import loop_law
 from pneugen.control.observer import BaseMotionObserver, augmented, design, steady_gain, van_loan
-from pneugen.estimators.windowed import WindowedEstimator
+from pneugen.estimators.excitation import MoveAwareEstimator
+from pneugen.estimators.windowed import CasadiOps, WindowedEstimator
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.loop import board_front, controller_reference, fixed_schedule, run_fixed
-from pneugen.control.laws import loop_law
 from pneugen.sim.scenario import load_scenario
 
 from .helpers import ROOT
@@ -23,8 +27,6 @@ def test_van_loan_matches_the_matrix_exponential_and_a_fine_quadrature(rig):
     Qc = np.diag([1e-4] * 4 + [0.0, 100.0])
     dt = 1e-3
     Ad, Qd = van_loan(Aa, Qc, dt)
-    import scipy.linalg as sla
-
     assert np.allclose(Ad, sla.expm(Aa * dt), rtol=1e-10, atol=1e-12)
     s = np.linspace(0.0, dt, 2001)
     E = [sla.expm(Aa * v) for v in s]
@@ -92,11 +94,6 @@ def test_the_board_configuration_reads_through_the_observer(rig):
 
 
 def _run_front_estimator(cfg, y, config, noise_floor=None):
-    import casadi as ca
-
-    from pneugen.estimators.excitation import MoveAwareEstimator
-    from pneugen.estimators.windowed import CasadiOps
-
     ma = MoveAwareEstimator(cfg, int(config[0]))
     X, yy, c = ca.SX.sym("X", ma.size), ca.SX.sym("y"), ca.SX.sym("c")
     new, outs = ma.step([X[i] for i in range(ma.size)], yy, c, CasadiOps, noise_floor)
@@ -145,10 +142,6 @@ def test_noise_floor_keeps_filtered_noise_from_being_a_frequency(rig):
 
 
 def test_front_end_propagates_the_configuration_acting_after_the_valve_delay(rig):
-    import casadi as ca
-
-    from pneugen.control.board import BoardFront
-
     fr = BoardFront(rig, [p.restriction for p in rig.pipes], 0, rig.estimator, 10)
     S = ca.SX.sym("S", fr.size)
     c = ca.SX.sym("c")
