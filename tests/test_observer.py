@@ -15,6 +15,7 @@ from pneugen.estimators.excitation import MoveAwareEstimator
 from pneugen.estimators.windowed import CasadiOps, WindowedEstimator
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.loop import board_front, controller_reference, fixed_schedule, run_fixed
+from pneugen.sim.run import format_table, run_scenario
 from pneugen.sim.scenario import load_scenario
 
 from .helpers import ROOT
@@ -154,3 +155,14 @@ def test_front_end_propagates_the_configuration_acting_after_the_valve_delay(rig
         st = np.array(step(st, 1.0)).ravel()
         seen.append(st[last])
     assert seen[:10] == [0.0] * 10 and seen[10:] == [1.0] * 5
+
+
+def test_a_base_motion_scenario_says_it_needs_an_actuator_lvdt(rig):
+    run = run_scenario(rig, load_scenario(SCEN / "fig8_base.toml"), ["passive:narrow"],
+                       progress=False)
+    assert any("base_lvdt" in n for n in run.notes) and "base_lvdt" in format_table(run)
+    with_lvdt = dataclasses.replace(rig, file=dataclasses.replace(
+        rig.file, sensors=dataclasses.replace(rig.file.sensors, base_lvdt=True)))
+    run = run_scenario(with_lvdt, load_scenario(SCEN / "fig8_base.toml"), ["passive:narrow"],
+                       progress=False)
+    assert not run.notes
