@@ -13,14 +13,17 @@ estimate of y:
   integrator driven by a white acceleration of spectral density `observer_base_noise`),
   d/dt (y, ydot) = (ydot, w);
 - the augmented system z = (xi, y, ydot) is discretised exactly (Van Loan: Ad = exp(Aa dt),
-  Qd = int exp(Aa s) Qc exp(Aa s)^T ds), measured through H = rows (x, p_s), and observed by the
-  steady-state Kalman filter of each configuration (the discrete Riccati equation; predicted
-  covariance P_c, gain K_c = P_c H^T (H P_c H^T + R)^-1).
+  Qd = int exp(Aa s) Qc exp(Aa s)^T ds), measured through H = rows (x, p_s), and observed by a
+  Kalman filter whose covariance is propagated (`kalman.measurement_update`, then
+  P+ = Ad_c P Ad_c^T + Qd_c); its steady state per configuration (the discrete Riccati
+  equation, `steady_gain`) gives the error dynamics (I - K_c H) Ad_c and the white-equivalent
+  noise of y_hat at f_tr (`y_noise`), the estimator's noise floor.
 
-Between moves the map y -> y_hat is linear and time invariant, so a tone in y is a tone of the
-same frequency in y_hat, and the free response of the plant is an error the filter's own
-dynamics (I - K_c H) Ad_c remove. y_hat (in metres, the LVDT's units) feeds the windowed
-algebraic estimator (`estimators.windowed`), whose validity flag is the estimate's.
+Between moves the map y -> y_hat is (after the covariance settles) linear and time invariant,
+so a tone in y is a tone of the same frequency in y_hat, and the free response of the plant is
+an error the filter's own dynamics remove. y_hat (in metres, the LVDT's units) feeds the
+windowed algebraic estimator through `estimators.excitation.MoveAwareEstimator` (re-armed at
+moves), whose validity flag is the estimate's; `control.board` composes them.
 
 The step is CasADi SX (two pieces: the measurement update before the estimator, the prediction
 once the acting configuration is known); every matrix comes from the model file.
