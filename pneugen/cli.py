@@ -405,7 +405,7 @@ def cmd_all(args) -> int:
           + ("generated/ changed: review and commit it" if stale else "generated/ unchanged") + ")")
     imgs = build_all(rig)
     print("[2/4] firmware: " + ", ".join(str(i.elf) for i in imgs.values()))
-    v = verify_chain(rig, ROOT / "models" / "scenarios" / "fig8.toml", imgs["pil"].elf)
+    v = verify_chain(rig, ROOT / "models" / "scenarios" / "fig8_base.toml", imgs["pil"].elf)
     print("[3/4] verify (Python / SIL / PIL, fig8):\n" + format_chain(v))
     print("[4/4] report:")
     rc = cmd_report(args)

@@ -199,10 +199,10 @@ def test_init_refuses_implausible_readings(rig, libs):
     assert lib.model_sha256 == rig.sha256
 
 
-@pytest.mark.parametrize("name", ["fig8", "fig9", "fig8_lvdt", "fig9_lvdt"])
+@pytest.mark.parametrize("name", ["fig8_base", "fig9_base", "fig8", "fig9"])
 def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
     from pneugen.sim.excitation import build_excitation
-    from pneugen.sim.loop import run_closed
+    from pneugen.sim.loop import c_equivalent, run_closed
     from pneugen.sim.scenario import load_scenario
 
     sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
@@ -210,12 +210,14 @@ def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
     from pneugen.identify.mass import startup_rig
 
     # the C starts up from the quantised static reading (as the firmware does): so does Python
-    py = run_closed(rig, ex, sc.file.loop.measured, False, startup_rig(rig), design_rig=rig)
+    # the generated C reads the measured channel directly (no base-motion observer yet)
+    r0 = c_equivalent(rig)
+    py = run_closed(r0, ex, sc.file.loop.measured, False, startup_rig(r0), design_rig=r0)
     dt = 1.0 / rig.estimator.sample_rate
     # float on the LVDT channel: the transient law's float decisions diverge from the double
     # ones (measured before and after issue 11: fig8_lvdt rms -1.9 %, peak -14 %; fig9_lvdt
     # rms -1.6 %, 63 % of samples the same pipe): only the double build is compared there
-    for real in ("double",) if name.endswith("_lvdt") else ("double", "float"):
+    for real in ("double",) if sc.file.loop.measured == "response" else ("double", "float"):
         c = libs[real].loop(ex, sc.file.loop.measured)
         ts_py, ts_c = py.switch_times(), c.switch_times()
         sel = py.t >= 1.0
@@ -236,7 +238,7 @@ def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
             assert ts_c[:1] == ts_py[:1] or abs(ts_c[0] - ts_py[0]) <= dt + 1e-9
 
 
-@pytest.mark.parametrize("name", ["fig8", "fig9_lvdt"])
+@pytest.mark.parametrize("name", ["fig8_base", "fig9"])
 def test_thin_c_driver_equals_the_generic_driver(rig, libs, name):
     """The C fast path (generated harness + pneugen_step_counts in sil_driver.c) == the generic
     driver (sim.harness.run_loop) with the same library as the controller, every sample."""
@@ -299,7 +301,7 @@ def test_simulate_c_runs_the_given_models_code(tmp_path, model_text):
     assert gen != ROOT / "generated" and rig.sha256 in (gen / "pneugen_model.h").read_text()
     c = CController(rig, "float")
     assert c.model_sha256 == rig.sha256
-    sc = ROOT / "models" / "scenarios" / "fig8.toml"
+    sc = ROOT / "models" / "scenarios" / "fig8_base.toml"
     cp = run_cli("simulate", "--model", p, "--scenario", sc, "--modes", "adaptive",
                  "--controller", "c", "--json", check=True)
     out = json.loads(cp.stdout)["modes"]["adaptive"]

@@ -48,11 +48,9 @@ from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
+from .kalman import SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances
 from .switching import SwitchingController
 
-# state scaling: x (m), v (m/s), p_s (Pa), p_r (Pa) -> mm, cm/s, kPa, kPa; w (m) -> mm
-SCALE = np.array([1e-3, 1e-2, 1e3, 1e3])
-W_SCALE = 1e-3
 LYAP_SHIFT = 1e-3  # 1/s: A - shift I for the Lyapunov equation (the marginal total-mass mode)
 P0 = np.array([1.0, 1.0, 100.0, 100.0, 10.0, 10.0])  # initial covariance, scaled units^2
 NZ = 6  # observer state: xi (4) + w (2)
@@ -130,7 +128,7 @@ def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float) -> OmegaPoly:
 def _horner(coeffs, x):
     acc = 0.0
     for c in coeffs:
-        acc = acc * x + float(c)
+        acc = acc * x + (c if isinstance(c, ca.SX) else float(c))
     return acc
 
 
@@ -205,13 +203,7 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
             P.append(sla.solve_continuous_lyapunov((As - LYAP_SHIFT * np.eye(4)).T, -Q))
         polys.append(omega_poly(A, B, omega_ref))
     sens = rig.file.sensors
-    lsb_x = 2 * sens.lvdt_range / 2**sens.lvdt_bits if sens.lvdt_bits > 0 else 0.0
-    lsb_p = sens.pressure_range / 2**sens.pressure_bits if sens.pressure_bits > 0 else 0.0
-    # measurement noise: the LVDT's stated accuracy (or its quantisation), the pressure ADC's
-    # quantisation (its static accuracy is an offset, removed by the start-up reference);
-    # 1 Pa^2 keeps an ideal ADC (bits = 0) from a singular innovation covariance
-    var_x = max(sens.lvdt_accuracy**2, lsb_x**2 / 12) / SCALE[0] ** 2
-    var_p = max(lsb_p**2 / 12, 1.0) / SCALE[2] ** 2
+    var_x, var_p = measurement_variances(sens)
     qx, qw = cfg.observer_model_noise, cfg.observer_excitation_noise
     return TransientDesign(
         configs=tuple(configs), n_pipes=len(rig.pipes), dt=dt, delay=delay, horizon=horizon,
@@ -272,6 +264,19 @@ def _sel_mat(idx, mats, symmetric: bool = False):
     return M
 
 
+def selected_poly(polys, idx, rows=None) -> OmegaPoly:
+    """The OmegaPoly of configuration idx (symbolic): every coefficient an if_else chain over
+    the configurations' (same degrees: one model, different C_r); rows: the states kept."""
+    def pick(arrs):
+        return [_sel(idx, [float(a[k]) for a in arrs]) for k in range(len(arrs[0]))]
+
+    p0 = polys[0]
+    rows = range(len(p0.num_r)) if rows is None else rows
+    return OmegaPoly(p0.omega_ref, pick([p.den_r for p in polys]), pick([p.den_i for p in polys]),
+                     [pick([p.num_r[i] for p in polys]) for i in rows],
+                     [pick([p.num_i[i] for p in polys]) for i in rows])
+
+
 def _rot_pow(c, s, n: int):
     """(cos n theta, sin n theta) from (cos theta, sin theta) by binary powering."""
     rc, rs = None, None
@@ -290,6 +295,18 @@ def _rot_pow(c, s, n: int):
 
 def _rotate(w, c, s):
     return ca.vertcat(c * w[0] + s * w[1], -s * w[0] + c * w[1])
+
+
+def shared_update(shared, omega):
+    """(z_u, P_u, nis, plausible) of the law's observer from the base-motion observer's update:
+    xi as it is, the exosystem w = (y, ydot / omega) (mm) from its y (mm) and ydot (cm/s); P_u
+    its covariance of xi (the law uses no other block)."""
+    zo, Po, _, nis, plaus = shared
+    w1 = zo[5] * (YD_SCALE / W_SCALE) / omega
+    zu = ca.vertcat(zo[0:4], zo[4], w1)
+    Pu = ca.SX(NZ, NZ)
+    Pu[0:4, 0:4] = Po[0:4, 0:4]
+    return zu, Pu, nis, plaus
 
 
 class TransientLaw:
@@ -318,21 +335,25 @@ class TransientLaw:
         return st
 
     # ------------------------------------------------------------------------------- the step
-    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready):
+    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready, shared=None):
         """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
+        shared: the base-motion observer's update (`observer.BaseMotionObserver.update`): the
+        law then uses its state (xi, and w = (y, ydot / omega) from its y, ydot) and innovation
+        instead of running its own filter (whose entries of X are then carried unchanged).
         Returns (state_next, configuration index, diagnostics (healthy, nis, J_stay))."""
         z, Pm, g = self._unpack(X)
         omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
-        zu, Pu, nis_f, healthy_for, healthy = self._update(z, Pm, g, x_meas, p_meas, ref)
+        zu, Pu, nis_f, healthy_for, healthy = self._update(z, Pm, g, x_meas, p_meas, ref,
+                                                           shared, omega)
         # ---- 2. the paper's law: the target (and the fallback)
         pst, target = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
                                       CasadiOps, [mod2[i] for i in range(mod2.numel())])
         c1, s1, Pis = self._forced(omega)
-        want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy)
+        want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega)
         cmd_n, prev_n, since_n, tokens_n, applied = self._gate(g, want, target, valid, ready,
                                                                healthy)
-        zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied)
+        zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied) if shared is None else (z, Pm)
         state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
                                 since_n, tokens_n, nis_f, healthy_for)
         return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
@@ -348,34 +369,16 @@ class TransientLaw:
              ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for")}
         return z, Pm, g
 
-    def _update(self, z, Pm, g, x_meas, p_meas, ref):
-        """1. measurement update (x, p_s deviations from the start-up reading, scaled), the
-        innovation filter and the observer's health."""
+    def _update(self, z, Pm, g, x_meas, p_meas, ref, shared=None, omega=None):
+        """1. measurement update (x, p_s deviations from the start-up reading, scaled;
+        `kalman.measurement_update`, or the shared observer's), the innovation filter and the
+        observer's health."""
         d = self.d
-        mx = (x_meas - ref[0]) / SCALE[0]
-        mp = (p_meas - ref[1]) / SCALE[2]
-        plaus = ca.logic_and(ca.fabs(x_meas - ref[0]) < d.x_limit,
-                             ca.fabs(p_meas - ref[1]) < d.p_limit)
-        nu0 = ca.if_else(plaus, mx, 0.0) - z[0]
-        nu1 = ca.if_else(plaus, mp, 0.0) - z[2]
-        S00 = Pm[0, 0] + d.Rm[0]
-        S01 = Pm[0, 2]
-        S11 = Pm[2, 2] + d.Rm[1]
-        det = S00 * S11 - S01 * S01
-        idet = 1.0 / det
-        i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
-        nis = nu0 * (i00 * nu0 + i01 * nu1) + nu1 * (i01 * nu0 + i11 * nu1)
-        # K = P H^T S^-1 (6 x 2)
-        PH0, PH1 = Pm[:, 0], Pm[:, 2]
-        K0 = PH0 * i00 + PH1 * i01
-        K1 = PH0 * i01 + PH1 * i11
-        zu = z + K0 * nu0 + K1 * nu1
-        Pu = ca.SX(NZ, NZ)  # Pm - K H Pm, built symmetric (the upper triangle, mirrored)
-        for i, j in _tri_index():
-            Pu[i, j] = Pm[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j]
-            Pu[j, i] = Pu[i, j]
-        zu = ca.if_else(plaus, zu, z)
-        Pu = ca.if_else(plaus, Pu, Pm)
+        if shared is None:
+            zu, Pu, nis, plaus = measurement_update(z, Pm, x_meas, p_meas, ref, d.Rm, d.x_limit,
+                                                    d.p_limit)
+        else:
+            zu, Pu, nis, plaus = shared_update(shared, omega)
         nis_f = g["nis"] + d.nis_alpha * (ca.if_else(plaus, nis, 0.0) - g["nis"])
         diverged = ca.logic_or(nis_f > self.cfg.observer_nis_limit, ca.logic_not(plaus))
         healthy_for = ca.if_else(diverged, 0.0, ca.fmin(g["healthy_for"] + 1.0, 1e9))
@@ -392,16 +395,32 @@ class TransientLaw:
         th2 = th * th
         c1 = 1 - th2 / 2 * (1 - th2 / 12 * (1 - th2 / 30))
         s1 = th * (1 - th2 / 6 * (1 - th2 / 20 * (1 - th2 / 42)))
-        Pis = []
-        for poly in d.polys:
-            rows = pi_matrix(poly, omega, d.row_scale)
-            Pi = ca.SX(4, 2)
-            for i, (re, im) in enumerate(rows):
-                Pi[i, 0], Pi[i, 1] = re, im
-            Pis.append(Pi)
-        return c1, s1, Pis
+        return c1, s1, [self._pi(poly, omega) for poly in d.polys]
 
-    def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy):
+    def _pi(self, poly: OmegaPoly, omega) -> ca.SX:
+        """Pi_c(omega) (4x2, scaled rows) as an SX matrix."""
+        Pi = ca.SX(4, 2)
+        for i, (re, im) in enumerate(pi_matrix(poly, omega, self.d.row_scale)):
+            Pi[i, 0], Pi[i, 1] = re, im
+        return Pi
+
+    def _frequency_floor(self, omega, w, target, P_t, Pis):
+        """The free energy an error of the estimated frequency fakes: with omega off by the
+        relative `frequency_uncertainty` delta the target's forced displacement is off by
+        s = (X_t(omega (1 + delta)) - X_t(omega)) w (the x row of Pi_t), a residual no move
+        removes: J_f = P_t[x, x] s^2. (X_t's coefficients are selected by the target, then
+        evaluated once.)"""
+        delta = self.cfg.frequency_uncertainty
+        if delta <= 0:
+            return 0.0
+        n = self.d.n_pipes
+        poly = selected_poly(self.d.polys[:n], target, rows=(0,))
+        (re, im), = pi_matrix(poly, omega * (1.0 + delta), self.d.row_scale)
+        now = _sel(target, Pis[:n])
+        s = (re - now[0, 0]) * w[0] + (im - now[0, 1]) * w[1]
+        return P_t[0, 0] * s * s
+
+    def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy, omega):
         """The configuration the law wants: the predicted free energy J of every configuration
         a horizon after a command would act; a move must gain `band` and the noise floor."""
         d = self.d
@@ -435,7 +454,8 @@ class TransientLaw:
         # what the observer cannot resolve: the free energy of its own state error,
         # trace(P_t Cov(xi)); a move must gain more than `significance` times that
         J_noise = sum(P_t[i, j] * Pu[i, j] for i in range(4) for j in range(4))
-        floor = self.cfg.significance * J_noise
+        floor = self.cfg.significance * (J_noise + self._frequency_floor(omega, w, target, P_t,
+                                                                         Pis))
         small = J_stay < ca.fmax(self.cfg.free_threshold * E_f, floor)
         gain = J_stay - J_best
         want_t = ca.if_else(small, target,

@@ -20,7 +20,7 @@ from ..config.timing import samples
 from ..identify.mass import startup_rig
 from ..model.rigfile import Rig
 from ..sim.excitation import build_excitation
-from ..sim.loop import run_closed
+from ..sim.loop import c_equivalent, run_closed
 from ..sim.scenario import load_scenario
 from .pil import run_pil
 
@@ -33,7 +33,10 @@ def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = No
         ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
                                  f_true=ex.f_true[:n])
     meas = sc.file.loop.measured
-    py = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
+    # the Python reference of what the generated C runs: the estimator on the measured channel
+    # (the base-motion observer of `control.board` is not generated to C yet)
+    r0 = c_equivalent(rig)
+    py = run_closed(r0, ex, meas, False, startup_rig(r0), design_rig=r0)
     sil = CController(rig, "float").loop(ex, meas)
     sil_d = CController(rig, "double").loop(ex, meas)
     pil = run_pil(rig, ex, meas, elf)

@@ -1,0 +1,73 @@
+"""The board's front end: what turns the LVDT, the spring pressure and the commanded valve state
+into an excitation-frequency estimate (issue 13).
+
+Per sample: the base-motion observer's measurement update (`control.observer`) gives y_hat; the
+windowed estimator, re-armed at valve moves (`estimators.excitation.MoveAwareEstimator`), turns
+it into (f_hat, valid); the law decides (it may use the same observer update: `shared`); the
+observer is propagated under the configuration acting at the valves, which the front end tracks
+from its own commands and the valve delay (a command acts `delay` samples after it is issued).
+
+State: [estimator, observer, cmd, prev, since] (SX or numbers).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..config.estimator import EstimatorConfig
+from ..estimators.excitation import MoveAwareEstimator
+from ..estimators.windowed import CasadiOps
+from ..model.rigfile import Rig
+from .observer import BaseMotionObserver
+from .transient import _sel
+
+BIG = 1e9
+
+
+class BoardFront:
+    """Observer + re-armed estimator + the acting configuration, for one law's configurations."""
+
+    def __init__(self, design_rig: Rig, restrictions, safe: int, cfg: EstimatorConfig,
+                 delay: int):
+        self.observer = BaseMotionObserver(design_rig, restrictions, cfg, cfg.sample_rate, safe)
+        self.est = MoveAwareEstimator(cfg, safe)
+        self.cfg = self.est.cfg
+        self.safe = float(safe)
+        self.delay = int(delay)
+        self._ne = self.est.size
+        self._no = self.observer.size
+
+    @property
+    def size(self) -> int:
+        return self._ne + self._no + 3
+
+    def initial_state(self) -> list[float]:
+        return (self.est.initial_state() + self.observer.initial_state()
+                + [self.safe, self.safe, BIG])
+
+    def sense(self, S, lvdt, p_meas, ref):
+        """(context, f_hat, valid): the observer's update on the LVDT (m) and spring gauge
+        pressure (Pa) against the start-up reading ref = (x, p), and the estimate on its y_hat."""
+        ne, no = self._ne, self._no
+        obs = S[ne:ne + no]
+        upd, y_hat, _ = self.observer.update(obs, lvdt, p_meas, ca.DM(list(ref)))
+        # a move is a change of the configuration the observer last propagated with
+        floor = _sel(obs[no - 1], list(self.observer.d.y_noise))
+        es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, obs[no - 1], CasadiOps,
+                                      floor)
+        return (upd, es_next), outs[0], outs[1]
+
+    def shared(self, context):
+        """The observer update, for a law that shares the observer."""
+        return context[0]
+
+    def commit(self, S, context, config):
+        """The next state, once the law has commanded `config` (SX)."""
+        upd, es_next = context
+        n = self._ne + self._no
+        cmd, prev, since = S[n], S[n + 1], S[n + 2]
+        moved = config != cmd
+        prev_n = ca.if_else(moved, cmd, prev)
+        since_n = ca.if_else(moved, 0.0, ca.fmin(since + 1.0, BIG))
+        acting = ca.if_else(since_n >= self.delay, config, prev_n)
+        return ca.vertcat(*es_next, self.observer.predict(upd, acting), config, prev_n, since_n)
