@@ -186,6 +186,15 @@ def _plot_estimate(path, t, y, tr, kind):
     plt.close(fig)
 
 
+def _warn_python_only(rig, what: str) -> None:
+    """The board front end ([estimator] source = "observer") runs in the Python loop only: say
+    so wherever the generated C stands in for it (issue 13, item 5 open)."""
+    if rig.file.estimator.source == "observer":
+        warnings.warn(f"{what}: the generated C estimates from the measured channel directly "
+                      f"([estimator] source = 'direct'); the model file's source = 'observer' "
+                      f"(the base-motion observer) runs in the Python loop only")
+
+
 def cmd_generate(args) -> int:
     from .codegen.generate import check, generate
 
@@ -200,6 +209,7 @@ def cmd_generate(args) -> int:
                                f"{rig.source} (run `pneugen generate` and commit the result)")
         print(f"{out} is up to date ({time.perf_counter() - t0:.1f} s)")
         return 0
+    _warn_python_only(rig, "generate")
     res = generate(rig, out)
     print(f"generated {len(res['files'])} files into {out} in {res['seconds']:.1f} s")
     return 0
@@ -219,7 +229,8 @@ def cmd_simulate(args) -> int:
     if args.controller == "c":
         from .codegen.sil import CController
 
-        ctl = CController(rig if damping is None else _with_damping(rig, damping), "float")
+        _warn_python_only(rig, "simulate --controller c")
+        ctl = CController(rig if damping is None else rig.with_damping(damping), "float")
     run = run_scenario(rig, sc, modes, damping, progress=not args.json, c_controller=ctl,
                        plant_valve_delay=args.plant_valve_delay)
     paths = write_outputs(run, Path(args.out)) if args.out else {}
@@ -305,7 +316,9 @@ def cmd_bench_longrun(args) -> int:
 def cmd_firmware_build(args) -> int:
     from .firmware.build import build_all
 
-    for k, img in build_all(_load(args)).items():
+    rig = _load(args)
+    _warn_python_only(rig, "firmware build")
+    for k, img in build_all(rig).items():
         print(f"wrote {img.elf}")
         print("  " + img.memory_usage.strip().replace("\n", "\n  "))
     return 0
@@ -335,6 +348,7 @@ def cmd_pil(args) -> int:
     import numpy as np
 
     rig = _load(args)
+    _warn_python_only(rig, "pil")
     sc = load_scenario(args.scenario)
     elf = Path(args.elf) if args.elf else pil_image(rig)
     fs = rig.estimator.sample_rate
@@ -591,12 +605,6 @@ def _parser_all(sub) -> None:
     _report_out_arg(p)
     p.add_argument("--bench", choices=["quick", "full", "skip"], default="quick")
     p.set_defaults(run=cmd_all)
-
-def _with_damping(rig, damping):
-    from .sim.run import with_damping
-
-    return with_damping(rig, damping)
-
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"pneugen: warning: {message}", file=sys.stderr)
