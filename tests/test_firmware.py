@@ -90,7 +90,7 @@ def test_missing_cross_compiler_is_named(tmp_path):
 
 # ------------------------------------------------------------------------- PIL
 def test_pil_sil_python_same_valves_fig8_short(rig, images):
-    v = verify_chain(rig, SC / "fig8.toml", images["pil"].elf, seconds=12.0)
+    v = verify_chain(rig, SC / "fig8_base.toml", images["pil"].elf, seconds=12.0)
     assert v["pil_sil_same_pipe_every_sample"], v
     assert v["pil_sil_f_hat_bit_identical"], v
     assert v["sil_python_same_pipe_every_sample"], v
@@ -99,12 +99,12 @@ def test_pil_sil_python_same_valves_fig8_short(rig, images):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["fig8", "fig9", "fig8_lvdt", "fig9_lvdt"])
+@pytest.mark.parametrize("name", ["fig8_base", "fig9_base", "fig8", "fig9"])
 def test_pil_sil_python_same_valves_full(rig, images, name):
     v = verify_chain(rig, SC / f"{name}.toml", images["pil"].elf)
     assert v["pil_sil_same_pipe_every_sample"] and v["pil_sil_f_hat_bit_identical"], v
     assert v["sil_double_python_same_pipe_every_sample"], v
-    if name.endswith("_lvdt"):
+    if not name.endswith("_base"):
         return  # float and double diverge on the LVDT channel (test_codegen, measured numbers)
     # float against double: the same closed-loop result (a near-tie may flip one decision)
     st = v["switch_times"]

@@ -282,7 +282,7 @@ def test_generic_driver_equals_the_python_fast_path():
     from pneugen.sim.scenario import load_scenario
 
     rig = load_rig()
-    for name in ("fig8", "fig8_lvdt"):
+    for name in ("fig8_base", "fig8"):
         sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
         ex = build_excitation(sc, rig, rig.estimator.sample_rate)
         n = 3000
@@ -290,7 +290,7 @@ def test_generic_driver_equals_the_python_fast_path():
                                  f_true=ex.f_true[:n])
         meas = sc.file.loop.measured
         fast = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
-        pc = PythonCounts(rig, False, startup_rig(rig), design_rig=rig)
+        pc = PythonCounts(rig, False, startup_rig(rig), design_rig=rig, measured=meas)
         rec = run_loop(loop_harness(rig, meas), pc, ex, pc.law.valves[pc.law.safe])
         slow = loop_result(rig, ex, rec, "generic", pc.law.valves, pc.law.safe, 0.0)
         np.testing.assert_array_equal(slow.pipe, fast.pipe)

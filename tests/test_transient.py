@@ -172,7 +172,7 @@ def test_no_fallback_move_while_the_estimate_is_invalid(rig, law, step):
 
 def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
     rig = rig.with_valves(allow_closed=True)  # the third configuration, all valves shut
-    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8_base.toml")
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     cc = rig.file.controller
     t = run_closed(rig, ex, sc.file.loop.measured, False, law="transient")
@@ -193,7 +193,7 @@ def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
 def test_unknown_laws_and_options_are_refused(rig):
     with pytest.raises(ValueError, match="unknown law"):
         loop_law(rig, 1000.0, "fuzzy")
-    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8_base.toml")
     with pytest.raises(ModelFileError, match="no law named"):
         expand_modes(rig, sc, ["adaptive:fuzzy"])
     with pytest.raises(ModelFileError, match="law"):

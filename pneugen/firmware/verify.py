@@ -20,7 +20,7 @@ from ..config.timing import samples
 from ..identify.mass import startup_rig
 from ..model.rigfile import Rig
 from ..sim.excitation import build_excitation
-from ..sim.loop import run_closed
+from ..sim.loop import c_equivalent, run_closed
 from ..sim.scenario import load_scenario
 from .pil import run_pil
 
@@ -33,7 +33,10 @@ def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = No
         ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
                                  f_true=ex.f_true[:n])
     meas = sc.file.loop.measured
-    py = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
+    # the Python reference of what the generated C runs: the estimator on the measured channel
+    # (the base-motion observer of `control.board` is not generated to C yet)
+    r0 = c_equivalent(rig)
+    py = run_closed(r0, ex, meas, False, startup_rig(r0), design_rig=r0)
     sil = CController(rig, "float").loop(ex, meas)
     sil_d = CController(rig, "double").loop(ex, meas)
     pil = run_pil(rig, ex, meas, elf)
@@ -75,7 +78,7 @@ def format_chain(v: dict) -> str:
         f"{'PASS' if ok else 'FAIL'}  {v['scenario']} ({v['samples']} samples): the same valve "
         f"command at every sample in PIL and float SIL, and in double SIL and Python"
         + ("" if ok else f" (first difference PIL/SIL {v['first_difference_pil_sil']})"),
-        f"      float against double: "
+        "      float against double: "
         + ("the same command at every sample" if same else
            f"first different command at {v['first_difference_sil_python']} s; "
            f"{len(st['pil'])} against {len(st['python'])} moves, rms x {r['pil'] * 1e3:.4f} "

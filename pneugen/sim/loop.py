@@ -15,6 +15,7 @@ range stops at the end of that block with a message and keeps what it computed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -23,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..config.timing import Timing, samples
+from ..control.board import BoardFront
 from ..control.laws import LoopLaw, loop_law
 from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..identify.mass import reading_from_counts, startup_counts
@@ -121,12 +123,16 @@ def config_masks(law: LoopLaw, config):
     return sum(ca.if_else(config == k, float(m), 0.0) for k, m in enumerate(law.valves))
 
 
-def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bool
+def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bool,
+                      front: BoardFront | None = None, reference=(0.0, 0.0)
                       ) -> tuple[ca.Function, int]:
     """The Python controller behind the counts interface: (state, counts [measured, LVDT,
     pressure], f_true) -> (state_next, [valve mask, f_hat, valid, configuration, healthy]).
-    Counts -> SI is `model.sensors.Adc.to_si` (the C API's constants come from it too)."""
-    ne, nc = est.layout.size, len(law.state0)
+    Counts -> SI is `model.sensors.Adc.to_si` (the C API's constants come from it too).
+    front: the board's front end (`control.board`: the estimate from the base-motion observer
+    on the LVDT and the pressure, against the start-up `reference`) instead of `est` on the
+    measured channel."""
+    ne, nc = (front.size if front is not None else est.layout.size), len(law.state0)
     X = ca.SX.sym("ctl", ne + nc)
     q = ca.SX.sym("counts", 3)
     ftrue = ca.SX.sym("f_true")
@@ -134,18 +140,40 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
     la, pa = lvdt_adc(sens), pressure_adc(sens)
     m, lvdt = la.to_si(q[0], ca.if_else), la.to_si(q[1], ca.if_else)
     p_meas = pa.to_si(q[2], ca.if_else)
-    es_next, outs = est.step([X[i] for i in range(ne)], m, CasadiOps)
-    f_hat, valid = outs[0], outs[1]
+    if front is None:
+        es_next, outs = est.step([X[i] for i in range(ne)], m, CasadiOps)
+        f_hat, valid, shared = outs[0], outs[1], None
+    else:
+        ctx, f_hat, valid = front.sense(X[:ne], lvdt, p_meas, reference)
+        shared = front.shared(ctx)
     if oracle:
         # the true frequency is NaN where the excitation has none (NaN > 0 is false)
         f_in, v_in = ftrue, ca.if_else(ftrue > 0.0, 1.0, 0.0)
     else:
         f_in, v_in = f_hat, valid
-    cs_next, config, healthy = law.step(X[ne:], f_in, v_in, lvdt, p_meas)
+    cs_next, config, healthy = law.step(X[ne:], f_in, v_in, lvdt, p_meas, shared)
     out = ca.vertcat(config_masks(law, config), f_hat, valid, config, healthy)
-    f = ca.Function("pneugen_python_controller", [X, q, ftrue], [ca.vertcat(*es_next, cs_next), out],
+    fr_next = ca.vertcat(*es_next) if front is None else front.commit(X[:ne], ctx, config)
+    f = ca.Function("pneugen_python_controller", [X, q, ftrue], [ca.vertcat(fr_next, cs_next), out],
                     ["state", "counts", "f_true"], ["state_next", "out"])
     return f, ne + nc
+
+
+def c_equivalent(rig: Rig) -> Rig:
+    """The rig as the generated C runs it: the estimator on the measured channel ([estimator]
+    source = "direct"); the board's front end (`control.board`) is not generated to C yet."""
+    est = dataclasses.replace(rig.file.estimator, source="direct")
+    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, estimator=est))
+
+
+def board_front(design_rig: Rig, law: LoopLaw, measured: str | None) -> BoardFront | None:
+    """The board's front end where the loop measures the response (the board's configuration)
+    and [estimator] source = "observer": the base-motion observer of the model file's rig for
+    the law's configurations; else None (the estimator reads the measured channel)."""
+    if measured != "response" or design_rig.file.estimator.source != "observer":
+        return None
+    return BoardFront(design_rig, law.restrictions, law.safe, design_rig.file.estimator,
+                      Timing.of(design_rig).valve_delay)
 
 
 class PythonCounts:
@@ -153,17 +181,21 @@ class PythonCounts:
     interface of `sim.harness.run_loop`, step(counts) -> (mask, f_hat, valid, healthy)."""
 
     def __init__(self, rig: Rig, oracle: bool = False, controller_rig: Rig | None = None,
-                 law: str | None = None, design_rig: Rig | None = None):
+                 law: str | None = None, design_rig: Rig | None = None,
+                 measured: str | None = None):
         self.est = WindowedEstimator(rig.estimator)
         crig = controller_rig or rig
-        self.law = loop_law(crig, self.est.cfg.sample_rate, law,
-                            reference=controller_reference(rig), design_rig=design_rig)
-        self.f, self.size = python_controller(rig, self.est, self.law, oracle)
+        ref = controller_reference(rig)
+        self.law = loop_law(crig, self.est.cfg.sample_rate, law, reference=ref,
+                            design_rig=design_rig)
+        self.front = None if oracle else board_front(design_rig or crig, self.law, measured)
+        self.f, self.size = python_controller(rig, self.est, self.law, oracle, self.front, ref)
         self.state = self.initial_state()
         self.f_true = math.nan
 
     def initial_state(self) -> np.ndarray:
-        return np.concatenate([self.est.initial_state(), self.law.state0])
+        est = self.est if self.front is None else self.front
+        return np.concatenate([est.initial_state(), self.law.state0])
 
     def step(self, counts) -> tuple[int, float, bool, float]:
         st, out = self.f(self.state, counts, self.f_true)
@@ -240,7 +272,7 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     transient law was generated from (default the controller's rig); plant_delay: the plant's
     valve delay, s (default the rig file's [valves] delay)."""
     t0 = time.perf_counter()
-    pc = PythonCounts(rig, oracle, controller_rig, law, design_rig)
+    pc = PythonCounts(rig, oracle, controller_rig, law, design_rig, measured)
     lw = pc.law
     hs = loop_harness(rig, measured, plant_delay)
     f, nx = closed_loop_step(hs, pc.f, pc.size, lw)

@@ -1,0 +1,168 @@
+"""The base-motion observer (control/observer.py): y reconstructed from the LVDT, the spring
+pressure and the valve state, so that the frequency estimator does not follow the free ringing."""
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from pneugen.control.board import BoardFront
+from pneugen.control.laws import loop_law
+from pneugen.control.observer import BaseMotionObserver, augmented, design, steady_gain, van_loan
+from pneugen.estimators.excitation import MoveAwareEstimator
+from pneugen.estimators.windowed import CasadiOps, WindowedEstimator
+from pneugen.sim.excitation import build_excitation
+from pneugen.sim.loop import board_front, controller_reference, fixed_schedule, run_fixed
+from pneugen.sim.run import format_table, run_scenario
+from pneugen.sim.scenario import load_scenario
+
+from .helpers import ROOT
+
+SCEN = ROOT / "models" / "scenarios"
+
+
+def test_van_loan_matches_the_matrix_exponential_and_a_fine_quadrature(rig):
+    Aa = augmented(rig, rig.pipes[0].restriction)
+    Qc = np.diag([1e-4] * 4 + [0.0, 100.0])
+    dt = 1e-3
+    Ad, Qd = van_loan(Aa, Qc, dt)
+    assert np.allclose(Ad, sla.expm(Aa * dt), rtol=1e-10, atol=1e-12)
+    s = np.linspace(0.0, dt, 2001)
+    E = [sla.expm(Aa * v) for v in s]
+    integrand = np.array([e @ Qc @ e.T for e in E])
+    assert np.allclose(Qd, np.trapezoid(integrand, s, axis=0), rtol=1e-4, atol=1e-12)
+
+
+def test_every_configuration_has_a_stable_steady_state_filter(rig):
+    d = design(rig, [p.restriction for p in rig.pipes] + [0.0])
+    H = np.zeros((2, 6))
+    H[0, 0] = H[1, 2] = 1.0
+    for k, (C_r, Ad) in enumerate(zip(d.restrictions, d.Ad)):
+        K = steady_gain(d, k)
+        err = (np.eye(6) - K @ H) @ Ad  # the estimation error's dynamics
+        lam, vec = np.linalg.eig(err)
+        if C_r == 0.0:  # all shut: the reservoir is cut off, p_r unobservable and constant
+            keep = np.abs(vec[3]) < 0.99 * np.linalg.norm(vec, axis=0)
+            assert np.sum(~keep) == 1 and np.isclose(lam[~keep][0], 1.0)
+            lam = lam[keep]
+        assert np.max(np.abs(lam)) < 1.0
+
+
+@pytest.fixture(scope="module")
+def switched_run(rig):
+    """Fig. 10(a): the narrow pipe at its resonance, switched to the wide pipe at t = 2 s; the
+    mass then rings at the wide configuration's 2.26 Hz on top of the 3.2 Hz excitation."""
+    sc = load_scenario(SCEN / "fig10a.toml")
+    ex = build_excitation(sc, rig, 1000.0)
+    C, pipe = fixed_schedule(rig, len(ex.t), ex.t, "scheduled", sc.file.loop.switch, 0)
+    r = run_fixed(rig, ex, C, pipe, "scheduled")
+    x_meas = r.x + ex.noise[:len(r.x)]
+    p_meas = r.pressures[:, 0] - rig.file.rig.atmospheric_pressure
+    acting = np.append(pipe[1:], pipe[-1])  # the configuration acting from each sample on
+    ob = BaseMotionObserver(rig, [p.restriction for p in rig.pipes])
+    y_hat, _ = ob.run(x_meas, p_meas, controller_reference(rig), acting)
+    return ex, r, x_meas, y_hat
+
+
+def test_observer_reconstructs_the_base_motion(switched_run):
+    ex, r, _, y_hat = switched_run
+    late = r.t >= 4.0
+    err = np.sqrt(np.mean((y_hat[late] - r.y[late]) ** 2))
+    assert err < 0.1 * np.sqrt(np.mean(r.y[late] ** 2))
+
+
+def test_estimator_on_the_observer_ignores_the_free_ringing(rig, switched_run):
+    """Fed the LVDT the estimate sits at the ringing (2.3 Hz); fed y_hat, at the excitation."""
+    ex, r, x_meas, y_hat = switched_run
+    est = WindowedEstimator(rig.estimator)
+    late = r.t >= 4.0
+    f_true = ex.f_true[:len(r.t)][late]
+    on_x = est.run_compiled(x_meas).f_hat[late]
+    on_y = est.run_compiled(y_hat).f_hat[late]
+    assert np.mean(np.abs(on_x / f_true - 1) > 0.02) > 0.9
+    assert np.mean(np.abs(on_y / f_true - 1) > 0.02) < 0.02
+
+
+def test_the_board_configuration_reads_through_the_observer(rig):
+    law = loop_law(rig, 1000.0)
+    assert board_front(rig, law, "response") is not None
+    assert board_front(rig, law, "excitation") is None
+    direct = dataclasses.replace(rig, file=dataclasses.replace(
+        rig.file, estimator=dataclasses.replace(rig.file.estimator, source="direct")))
+    assert board_front(direct, law, "response") is None
+
+
+def _run_front_estimator(cfg, y, config, noise_floor=None):
+    ma = MoveAwareEstimator(cfg, int(config[0]))
+    X, yy, c = ca.SX.sym("X", ma.size), ca.SX.sym("y"), ca.SX.sym("c")
+    new, outs = ma.step([X[i] for i in range(ma.size)], yy, c, CasadiOps, noise_floor)
+    F = ca.Function("f", [X, yy, c], [ca.vertcat(*new), outs[0], outs[1]]).mapaccum(len(y))
+    _, f, v = F(ma.initial_state(), np.asarray(y)[None, :], np.asarray(config, float)[None, :])
+    return np.array(f).ravel(), np.array(v).ravel() > 0.5
+
+
+def test_estimate_is_held_through_a_move_and_its_transient(rig):
+    """A 3 Hz tone with a 4.6 Hz burst in the 80 ms after each of a few moves (what a move's
+    transient does to y_hat): re-armed, the estimate stays valid and on the tone; the plain
+    estimator is pulled off it."""
+    fs = 1000.0
+    t = np.arange(int(12 * fs)) / fs
+    y = 1e-3 * np.sin(2 * np.pi * 3.0 * t)
+    config = np.zeros_like(t)
+    for k, tm in enumerate((4.0, 6.0, 8.0)):
+        config[t >= tm] = (k + 1) % 2
+        burst = (t >= tm) & (t < tm + 0.08)
+        y[burst] += 0.5e-3 * np.sin(2 * np.pi * 4.6 * (t[burst] - tm))
+    f_plain = WindowedEstimator(rig.estimator).run_compiled(y).f_hat
+    f, v = _run_front_estimator(rig.estimator, y, config)
+    after = (t >= 4.0) & (t < 10.0)
+    assert np.all(v[after])
+    assert np.max(np.abs(f[after] / 3.0 - 1)) < 0.02
+    assert np.max(np.abs(f_plain[after] / 3.0 - 1)) > 0.02
+
+
+def test_noise_floor_keeps_filtered_noise_from_being_a_frequency(rig):
+    """y_hat of an unexcited rig is smooth filtered noise: its second differences say "no
+    noise", so without the observer's floor the estimator reports frequencies from it."""
+    d = design(rig, [p.restriction for p in rig.pipes])
+    assert all(v > 0 for v in d.y_noise)
+    ob = BaseMotionObserver(rig, [p.restriction for p in rig.pipes])
+    rng = np.random.default_rng(7)
+    n = 20000
+    x = rng.normal(0.0, np.sqrt(5e-9), n)
+    p = np.full(n, rig.static_gauge_pressure)
+    ref = (0.0, rig.static_gauge_pressure)
+    cfg = np.zeros(n)
+    y_hat, _ = ob.run(x, p, ref, cfg)
+    _, v_floor = _run_front_estimator(rig.estimator, y_hat, cfg, d.y_noise[0])
+    _, v_none = _run_front_estimator(rig.estimator, y_hat, cfg)
+    assert np.mean(v_floor[5000:]) < 0.05
+    assert np.mean(v_none[5000:]) > np.mean(v_floor[5000:])
+
+
+def test_front_end_propagates_the_configuration_acting_after_the_valve_delay(rig):
+    fr = BoardFront(rig, [p.restriction for p in rig.pipes], 0, rig.estimator, 10)
+    S = ca.SX.sym("S", fr.size)
+    c = ca.SX.sym("c")
+    ctx, _, _ = fr.sense(S, 0.0, rig.static_gauge_pressure, (0.0, rig.static_gauge_pressure))
+    step = ca.Function("s", [S, c], [fr.commit(S, ctx, c)])
+    st = np.array(fr.initial_state())
+    last = fr.est.size + fr.observer.size - 1  # the configuration the observer propagated with
+    seen = []
+    for k in range(15):
+        st = np.array(step(st, 1.0)).ravel()
+        seen.append(st[last])
+    assert seen[:10] == [0.0] * 10 and seen[10:] == [1.0] * 5
+
+
+def test_a_base_motion_scenario_says_it_needs_an_actuator_lvdt(rig):
+    run = run_scenario(rig, load_scenario(SCEN / "fig8_base.toml"), ["passive:narrow"],
+                       progress=False)
+    assert any("base_lvdt" in n for n in run.notes) and "base_lvdt" in format_table(run)
+    with_lvdt = dataclasses.replace(rig, file=dataclasses.replace(
+        rig.file, sensors=dataclasses.replace(rig.file.sensors, base_lvdt=True)))
+    run = run_scenario(with_lvdt, load_scenario(SCEN / "fig8_base.toml"), ["passive:narrow"],
+                       progress=False)
+    assert not run.notes
