@@ -512,8 +512,8 @@ def _parser_replay(sub) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from .identify.calibrate import calibrate, check_keys, fitted_model_text
-    from .identify.recording import read_recording
+    from .calibration.fit import calibrate, check_keys, fitted_model_text
+    from .calibration.recording import read_recording
     from .util import write_text
 
     rig = _load(args)
@@ -536,8 +536,8 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from .identify.recording import read_recording
-    from .identify.replay import replay
+    from .calibration.recording import read_recording
+    from .calibration.replay import replay
 
     rig = _load(args)
     rec = read_recording(args.recording, len(rig.pipes))

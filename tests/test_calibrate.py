@@ -1,13 +1,13 @@
-"""Calibration and replay (identify/calibrate.py, replay.py, recording.py): the fit recovers
+"""Calibration and replay (calibration/fit.py, replay.py, recording.py): the fit recovers
 the parameters of a synthetic rig it does not know, replay measures the model, bad input is
 one line (exit 2)."""
 
 import numpy as np
 import pytest
 
-from pneugen.identify import calibrate as C
-from pneugen.identify.recording import read_recording, synthesize, write_recording
-from pneugen.identify.replay import replay
+from pneugen.calibration import fit as C
+from pneugen.calibration.recording import read_recording, synthesize, write_recording
+from pneugen.calibration.replay import replay
 from pneugen.model.rigfile import load_rig, parse_rig
 
 from .helpers import ROOT, assert_one_line_error, run_cli

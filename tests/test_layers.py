@@ -17,6 +17,7 @@ LAYERS = [
     {"identify", "verify", "estimators"},
     {"control"},
     {"sim"},
+    {"calibration"},
     {"codegen"},
     {"firmware"},
     {"bench"},

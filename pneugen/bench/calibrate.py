@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..identify.calibrate import calibrate, fitted_model_text
-from ..identify.recording import read_recording, synthesize, write_recording
-from ..identify.replay import replay
+from ..calibration.fit import calibrate, fitted_model_text
+from ..calibration.recording import read_recording, synthesize, write_recording
+from ..calibration.replay import replay
 from ..model.rigfile import DEFAULT_MODEL, load_rig, parse_rig
 from ..util import write_text
 
