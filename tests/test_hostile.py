@@ -3,26 +3,29 @@
 import json
 import random
 import shutil
-from pathlib import Path
 
 import pytest
 
-from pneugen.errors import PneugenError
 
-from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
-
-
-def _elf():
-    p = ROOT / "firmware" / "build" / "pneugen-rig.elf"
-    if not p.is_file() or shutil.which("arm-none-eabi-gcc") is None:
-        pytest.skip("no firmware image (needs arm-none-eabi-gcc: pneugen firmware build)")
-    return p
+from .helpers import MODEL, assert_one_line_error, run_cli
 
 
-def test_corrupt_and_truncated_images_are_refused_never_crash(tmp_path):
+@pytest.fixture(scope="module")
+def rig_elf(tmp_path_factory):
+    """A board image of the model file, built for these tests (with its build digest)."""
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("needs arm-none-eabi-gcc")
+    from pneugen.firmware.build import build_image
+    from pneugen.model.rigfile import load_rig
+    from pneugen.toolchain import GENERATED
+
+    return build_image(load_rig(MODEL), "rig", GENERATED, tmp_path_factory.mktemp("fw")).elf
+
+
+def test_corrupt_and_truncated_images_are_refused_never_crash(tmp_path, rig_elf):
     from pneugen.firmware.flash import ImageError, read_image
 
-    elf = _elf().read_bytes()
+    elf = rig_elf.read_bytes()
     rng = random.Random(7)
     refused = 0
     for i in range(150):
@@ -161,13 +164,11 @@ def test_a_hostile_file_name_reaches_c_escaped_and_the_firmware_builds(tmp_path,
     assert img.elf.is_file()
 
 
-def test_an_image_changed_after_its_build_is_refused(tmp_path, rig):
+def test_an_image_changed_after_its_build_is_refused(tmp_path, rig_elf):
     """A flipped byte in the code passes every structural check; the build's digest catches it."""
     from pneugen.firmware.flash import ImageError, check_digest
 
-    src = _elf()
-    if not (src.parent / (src.name + ".sha256")).is_file():
-        pytest.skip("image built before build digests (pneugen firmware build)")
+    src = rig_elf
     elf = tmp_path / src.name
     data = bytearray(src.read_bytes())
     shutil.copy(src.parent / (src.name + ".sha256"), tmp_path / (src.name + ".sha256"))
