@@ -6,7 +6,6 @@ import shutil
 
 import pytest
 
-
 from .helpers import MODEL, assert_one_line_error, run_cli
 
 
