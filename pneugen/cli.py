@@ -282,6 +282,21 @@ def cmd_bench_laws(args) -> int:
     return 0
 
 
+def cmd_bench_physical(args) -> int:
+    from .bench.physical import run
+    from .model.rigfile import load_rig
+
+    physical = load_rig(args.model or ROOT / "models" / "nieto2011_physical.toml")
+    laminar = load_rig(args.laminar or ROOT / "models" / "nieto2011.toml")
+    res = run(physical, laminar, Path(args.out), cycles=args.cycles, periods=args.periods)
+    if args.json:
+        print(json.dumps({k: v for k, v in res.items() if k != "text"}, indent=1, default=str))
+    else:
+        print("\n\n".join(res["text"]))
+        print("wrote " + ", ".join(res["paths"]))
+    return 0
+
+
 def cmd_bench_fuzz(args) -> int:
     from .codegen.fuzz import fuzz_all
 
@@ -634,6 +649,19 @@ def _parser_bench(sub) -> None:
     _bench_out_arg(b)
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(run=cmd_bench_longrun)
+
+    b = bsub.add_parser("physical", help="damping ratio vs stroke per line; fixed point, physical laws")
+    b.add_argument("--model", metavar="FILE", default=None,
+                   help="physical rig file (default: models/nieto2011_physical.toml)")
+    b.add_argument("--laminar", metavar="FILE", default=None,
+                   help="laminar rig file compared (default: models/nieto2011.toml)")
+    b.add_argument("--cycles", type=_number(3, 1000, int), default=8,
+                   help="prescribed-stroke cycles per damping point (the last one is measured)")
+    b.add_argument("--periods", type=_number(12, 10000, int), default=30,
+                   help="excitation periods per fixed-point run (the last ten are fitted)")
+    _bench_out_arg(b)
+    b.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    b.set_defaults(run=cmd_bench_physical)
 
     b = bsub.add_parser("fuzz", help="hostile inputs through the generated C under ASan/UBSan")
     _model_arg(b)
