@@ -2,6 +2,7 @@
 (laminar: constant; valve + pipe: wide rising, narrow falling) and the fixed point |X1/Y| at
 omega_tr under the nonlinear connection (`pneugen.bench.physical`, `pneugen bench physical`)."""
 
+import json
 import math
 
 import numpy as np
@@ -84,3 +85,13 @@ def test_outputs_written(tmp_path, phy_rows):
 def test_cli_rejects_bad_cycles():
     cp = run_cli("bench", "physical", "--cycles", "1")
     assert_one_line_error(cp, "--cycles", code=2)
+
+
+def test_cli_json(tmp_path):
+    cp = run_cli("bench", "physical", "--out", tmp_path, "--json", "--cycles", "3",
+                 "--periods", "12", check=True)
+    obj = json.loads(cp.stdout)
+    assert set(obj["damping"]) == {"nieto2011", "nieto2011_physical"}
+    assert len(obj["damping"]["nieto2011_physical"]) == 2 * len(P.AMPLITUDES)
+    assert [r["amplitude"] for r in obj["fixed_point"]] == list(P.BASE_AMPLITUDES) * 2
+    assert (tmp_path / "nieto2011_physical_damping.png").stat().st_size > 1000
