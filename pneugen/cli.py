@@ -122,14 +122,22 @@ def cmd_estimate(args) -> int:
 
     import numpy as np
 
+    from .calibration.recording import BOARD_COLUMNS
     from .estimators.windowed import WindowedEstimator
-    from .signal_io import read_signal, write_columns
+    from .signal_io import read_header, read_signal, write_columns
 
     rig = _load(args)
     check_output(args.output, "--output", args.input, args.model, args.plot)
     if args.plot:
         check_output(args.plot, "--plot", args.input, args.model)
     cfg = rig.estimator if args.kind is None else rig.with_estimator(kind=args.kind).estimator
+    header = read_header(args.input)
+    if header and "y" not in header:
+        if not all(c in header for c in BOARD_COLUMNS):
+            raise SignalError(f"{args.input}: missing column y (header is {','.join(header)}; "
+                              f"expected columns t,y (the base motion) or "
+                              f"{','.join(BOARD_COLUMNS)} (what the board measures))")
+        return _estimate_board(args, rig, cfg)
     t, y, fs = read_signal(args.input, min_samples=2)
     est = WindowedEstimator(cfg, sample_rate=fs)  # the sample rate is the file's
     need = int(math.ceil(cfg.window_initial * fs))
@@ -142,6 +150,19 @@ def cmd_estimate(args) -> int:
                           f"sensor's range +-{cfg.sample_limit:g} m ([estimator] sample_limit, "
                           f"default the [sensors] LVDT range; is the signal in metres?)")
     tr = est.run_compiled(y)
+    header, cols = _estimate_columns(cfg, t, tr)
+    write_columns(args.output, header, cols)
+    print(_estimate_message(args.output, t, fs, cfg.kind, tr))
+    if args.plot:
+        _plot_estimate(args.plot, t, y, tr, cfg.kind)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _estimate_columns(cfg, t, tr):
+    """(header, columns) of an estimate file: t, f_hat[, phi1, phi2], valid, quality."""
+    import numpy as np
+
     header, cols = ["t", "f_hat"], [t, tr.f_hat]
     if cfg.kind == "chirp":
         phi2 = tr.extra["phi2"]
@@ -151,15 +172,57 @@ def cmd_estimate(args) -> int:
         cols += [np.where(tr.valid, phi1, 0.0), phi2]
     header += ["valid", "quality"]
     cols += [tr.valid.astype(float), tr.quality]
-    write_columns(args.output, header, cols)
+    return header, cols
+
+
+def _estimate_message(output, t, fs, kind, tr) -> str:
     v = tr.valid
-    msg = f"wrote {args.output}: {len(t)} samples at {fs:g} Hz, {cfg.kind} estimator, " \
+    msg = f"wrote {output}: {len(t)} samples at {fs:g} Hz, {kind} estimator, " \
           f"valid {100 * v.mean():.1f} %"
     if v.any():
         msg += f", last estimate {tr.f_hat[-1]:.4g} Hz"
-    print(msg)
+    return msg
+
+
+def _estimate_board(args, rig, cfg) -> int:
+    """`pneugen estimate` on t,x,p_s,valves: the board's front end (the base-motion observer,
+    `control.board`) reconstructs y_hat, the move-aware estimator estimates from it."""
+    import numpy as np
+
+    from .calibration.recording import BOARD_COLUMNS, read_columns
+    from .control.board import BoardFront
+    from .control.laws import loop_law
+    from .estimators.base import EstimateTrace
+    from .sim.loop import controller_reference
+    from .signal_io import write_columns
+
+    cols = read_columns(args.input, len(rig.pipes), BOARD_COLUMNS)
+    t, masks = cols["t"], cols["valves"]
+    fs = 1.0 / float(np.median(np.diff(t)))
+    if abs(fs / cfg.sample_rate - 1.0) > 1e-6:
+        raise SignalError(f"{args.input}: sample rate {fs:g} Hz, but the board's front end runs at "
+                          f"the model file's [estimator] sample_rate {cfg.sample_rate:g} Hz (its "
+                          f"observer is discretised at it); resample the recording")
+    ref = controller_reference(rig)  # the start-up reading the board references
+    law = loop_law(rig, cfg.sample_rate, reference=ref)
+    valves = law.valves
+    config = np.full(len(t), -1)
+    for k, m in enumerate(valves):
+        config[masks == m] = k
+    bad = np.flatnonzero(config < 0)
+    if bad.size:
+        raise SignalError(f"{args.input}: line {bad[0] + 2}: valves = {masks[bad[0]]} is not a "
+                          f"configuration of the model file's {law.name} law (open-valve masks "
+                          f"{', '.join(str(v) for v in valves)})")
+    front = BoardFront(rig, law.restrictions, int(config[0]), cfg, 0)  # the valves recorded act
+    o = front.replay(cols["x"], cols["p_s"], ref, config)
+    tr = EstimateTrace(f_hat=o[0], valid=o[1] > 0.5, quality=o[2],
+                       extra={"phi2": o[3]} if cfg.kind == "chirp" else {})
+    header, out = _estimate_columns(cfg, t, tr)
+    write_columns(args.output, header + ["y_hat"], out + [o[-1]])
+    print(_estimate_message(args.output, t, fs, cfg.kind, tr) + ", y_hat from the board's observer")
     if args.plot:
-        _plot_estimate(args.plot, t, y, tr, cfg.kind)
+        _plot_estimate(args.plot, t, o[-1], tr, cfg.kind)
         print(f"wrote {args.plot}")
     return 0
 
@@ -484,13 +547,17 @@ def _parser_verify_model(sub) -> None:
 
 
 def _parser_estimate(sub) -> None:
-    p = sub.add_parser("estimate", help="estimate the excitation frequency of a signal CSV (t,y)")
+    p = sub.add_parser("estimate", help="estimate the excitation frequency of a signal CSV (t,y), or of what "
+                       "the board measures (t,x,p_s,valves: through the base-motion observer)")
     _model_arg(p)
     p.add_argument("--kind", choices=["harmonic", "chirp"], default=None,
                    help="signal model (default: the model file's [estimator] kind)")
-    p.add_argument("--input", required=True, metavar="SIGNAL.csv", help="columns t (s), y (m)")
+    p.add_argument("--input", required=True, metavar="SIGNAL.csv",
+                   help="columns t (s), y (m); or t (s), x (m), p_s (gauge Pa), valves (open-valve "
+                        "bitmask, bit 0 = first pipe)")
     p.add_argument("--output", required=True, metavar="EST.csv",
-                   help="columns t, f_hat (Hz) [, phi1 (rad/s), phi2 (rad/s^2)], valid, quality")
+                   help="columns t, f_hat (Hz) [, phi1 (rad/s), phi2 (rad/s^2)], valid, quality "
+                        "[, y_hat (m): board input]")
     p.add_argument("--plot", metavar="EST.png", default=None, help="also draw the estimate")
     p.set_defaults(run=cmd_estimate)
 

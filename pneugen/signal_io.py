@@ -21,6 +21,20 @@ UNIFORM_TOLERANCE = 1e-3  # a time step may differ from the median step by this 
 MAX_SIGNAL_BYTES = 256 * 2**20  # a signal file larger than this is refused unread
 
 
+def read_header(path: str | Path) -> list[str] | None:
+    """The column names of a CSV's first non-blank row (None if there is none or the file is
+    not readable text: `read_signal` then says what is wrong)."""
+    p = Path(path)
+    raw = read_input(p, MAX_SIGNAL_BYTES, "signal file", SignalError)
+    try:
+        for r in csv.reader(io.StringIO(raw.decode("utf-8"), newline="")):
+            if r and any(c.strip() for c in r):
+                return [c.strip() for c in r]
+    except (csv.Error, UnicodeDecodeError):
+        pass
+    return None
+
+
 def read_signal(path: str | Path, min_samples: int = 2) -> tuple[np.ndarray, np.ndarray, float]:
     """(t, y, fs) from a CSV with columns t (s) and y (m)."""
     p = Path(path)

@@ -19,6 +19,7 @@ from ..sim.plant import plant, simulate_fixed
 from ..util import read_input, write_text
 
 COLUMNS = ("t", "y", "x", "p_s", "valves")
+BOARD_COLUMNS = ("t", "x", "p_s", "valves")  # what the board measures (no base motion y)
 MAX_RECORDING_BYTES = 256 * 2**20
 
 
@@ -48,39 +49,46 @@ def openings(rig: Rig, valves: np.ndarray) -> np.ndarray:
 
 
 def read_recording(path: str | Path, n_pipes: int) -> Recording:
+    cols = read_columns(path, n_pipes, COLUMNS)
+    return Recording(cols["t"], cols["y"], cols["x"], cols["p_s"], cols["valves"])
+
+
+def read_columns(path: str | Path, n_pipes: int, columns=COLUMNS) -> dict:
+    """{column: array} of a recording with (at least) `columns` (t uniform, valves an integer
+    bitmask of the n_pipes pipes); a bad file is one line (SignalError)."""
     raw = read_input(path, MAX_RECORDING_BYTES, "recording", SignalError)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise SignalError(f"{path}: not a UTF-8 text file") from None
     header = text.split("\n", 1)[0].strip().split(",")
-    missing = [c for c in COLUMNS if c not in header]
+    missing = [c for c in columns if c not in header]
     if missing:
         raise SignalError(f"{path}: missing column(s) {', '.join(missing)} (need "
-                          f"{','.join(COLUMNS)})")
+                          f"{','.join(columns)})")
     try:
         data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
     except ValueError as e:
         raise SignalError(f"{path}: not numeric CSV ({str(e).splitlines()[0]})") from None
     if data.shape[0] < 10 or data.shape[1] != len(header):
         raise SignalError(f"{path}: needs at least 10 rows of {len(header)} values")
-    cols = {c: data[:, header.index(c)] for c in COLUMNS}
-    bad = [c for c in COLUMNS if not np.all(np.isfinite(cols[c]))]
+    cols = {c: data[:, header.index(c)] for c in columns}
+    bad = [c for c in columns if not np.all(np.isfinite(cols[c]))]
     if bad:
         raise SignalError(f"{path}: column {bad[0]} has a NaN or infinite value")
     return _checked(path, cols, n_pipes)
 
 
-def _checked(path, cols: dict, n_pipes: int) -> Recording:
+def _checked(path, cols: dict, n_pipes: int) -> dict:
     t, mask = cols["t"], cols["valves"]
     dt = np.diff(t)
     if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * max(dt.mean(), 1e-12) + 1e-9:
         raise SignalError(f"{path}: column t must be uniformly sampled and increasing")
     if np.any(mask != np.round(mask)) or mask.min() < 0 or mask.max() >= 2**n_pipes:
         k = int(np.argmax((mask != np.round(mask)) | (mask < 0) | (mask >= 2**n_pipes)))
-        raise SignalError(f"{path}: valves = {mask[k]:g} at t = {t[k]:g} s: must be an integer "
-                          f"bitmask of the {n_pipes} pipes (0..{2**n_pipes - 1})")
-    return Recording(t, cols["y"], cols["x"], cols["p_s"], mask.astype(int))
+        raise SignalError(f"{path}: line {k + 2}: valves = {mask[k]:g} at t = {t[k]:g} s: must "
+                          f"be an integer bitmask of the {n_pipes} pipes (0..{2**n_pipes - 1})")
+    return {**cols, "valves": mask.astype(int)}
 
 
 def write_recording(path: str | Path, rec: Recording) -> Path:

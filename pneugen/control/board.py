@@ -13,6 +13,7 @@ State: [estimator, observer, cmd, prev, since] (SX or numbers).
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from ..config.estimator import EstimatorConfig
 from ..estimators.excitation import MoveAwareEstimator
@@ -48,6 +49,11 @@ class BoardFront:
     def sense(self, S, lvdt, p_meas, ref):
         """(context, f_hat, valid): the observer's update on the LVDT (m) and spring gauge
         pressure (Pa) against the start-up reading ref = (x, p), and the estimate on its y_hat."""
+        ctx, outs = self._sense(S, lvdt, p_meas, ref)
+        return ctx, outs[0], outs[1]
+
+    def _sense(self, S, lvdt, p_meas, ref):
+        """(context, [f_hat, valid, quality(, phi2), y_hat])."""
         ne, no = self._ne, self._no
         obs = S[ne:ne + no]
         upd, y_hat, _ = self.observer.update(obs, lvdt, p_meas, ca.DM(list(ref)))
@@ -55,7 +61,7 @@ class BoardFront:
         floor = _sel(obs[no - 1], list(self.observer.d.y_noise))
         es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, obs[no - 1], CasadiOps,
                                       floor)
-        return (upd, es_next), outs[0], outs[1]
+        return (upd, es_next), [*outs, y_hat]
 
     def shared(self, context):
         """The observer update, for a law that shares the observer."""
@@ -71,3 +77,22 @@ class BoardFront:
         since_n = ca.if_else(moved, 0.0, ca.fmin(since + 1.0, BIG))
         acting = ca.if_else(since_n >= self.delay, config, prev_n)
         return ca.vertcat(*es_next, self.observer.predict(upd, acting), config, prev_n, since_n)
+
+    def replay_function(self, ref) -> ca.Function:
+        """One sample of a recording: (state, lvdt (m), p_s gauge (Pa), configuration acting
+        from this sample on) -> (state_next, [f_hat, valid, quality(, phi2), y_hat])."""
+        S = ca.SX.sym("front", self.size)
+        xm, pm, c = ca.SX.sym("x_meas"), ca.SX.sym("p_meas"), ca.SX.sym("config")
+        ctx, outs = self._sense(S, xm, pm, ref)
+        return ca.Function("pneugen_board_replay", [S, xm, pm, c],
+                           [self.commit(S, ctx, c), ca.vertcat(*outs)])
+
+    def replay(self, x_meas, p_meas, ref, config) -> np.ndarray:
+        """The front end over a recording (numpy; config per sample: the configuration acting
+        from that sample on, e.g. the recorded open valves; build with delay = 0): the outputs
+        of `replay_function`, one row per output, one column per sample."""
+        n = len(x_meas)
+        f = self.replay_function(ref).mapaccum(n)
+        _, outs = f(self.initial_state(), np.asarray(x_meas, float)[None, :],
+                    np.asarray(p_meas, float)[None, :], np.asarray(config, float)[None, :])
+        return np.array(outs)

@@ -52,7 +52,7 @@ class MoveAwareEstimator:
         return self.est.initial_state() + [self.initial_config, BIG, 0.0, 0.0, BIG]
 
     def step(self, state: list, y, config, ops=NumpyOps, noise_floor=None):
-        """One sample: (new_state, [f_hat, valid]). config: the configuration that acted over the
+        """One sample: (new_state, [f_hat, valid, quality(, phi2)]). config: the configuration that acted over the
         last sample (a move is a change of it); noise_floor: the input's white-equivalent noise
         variance is at least this (the observer's y_hat is smooth: its second differences, from
         which the estimator tracks its noise, do not show its in-band error)."""
@@ -87,4 +87,5 @@ class MoveAwareEstimator:
         new[self._g["f_out"]] = f
         new[self._g["valid"]] = v
         new[self._g["since_valid"]] = ops.where(held, 0.0, new[self._g["since_valid"]])
-        return list(new) + [config, since, f_hold, v_hold, since_est], [f, v]
+        # the windowed estimator's further outputs (quality[, phi2]) follow, as they are
+        return list(new) + [config, since, f_hold, v_hold, since_est], [f, v, *outs[2:]]

@@ -1,0 +1,110 @@
+"""`pneugen estimate` on what the board measures (t,x,p_s,valves): the base-motion observer
+reconstructs y_hat, the move-aware estimator estimates the frequency from it (issue 13)."""
+
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pneugen.control.laws import layout
+from pneugen.sim.excitation import build_excitation
+from pneugen.sim.loop import run_closed
+from pneugen.sim.scenario import load_scenario
+
+from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
+
+N = 18000  # 18 s of fig. 8: 10 s at 2 Hz, then 8 s at 4.5 Hz
+
+
+@pytest.fixture(scope="module")
+def board_run(rig, tmp_path_factory):
+    """The Python loop (the board's configuration) on fig. 8, shortened, written as the board
+    measures it and estimated by `pneugen estimate`."""
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
+    ex = build_excitation(sc, rig, rig.estimator.sample_rate)
+    ex = dataclasses.replace(ex, t=ex.t[:N], y=ex.y[:N], yd=ex.yd[:N], f_true=ex.f_true[:N],
+                             noise=ex.noise[:N])
+    r = run_closed(rig, ex, "response", oracle=False)
+    d = tmp_path_factory.mktemp("board")
+    sig, out = d / "board.csv", d / "est.csv"
+    masks = _masks(rig, r.pipe)
+    p_gauge = r.pressures[:, 0] - rig.file.rig.atmospheric_pressure
+    x_meas = r.x + ex.noise[:len(r.x)]  # the LVDT's noise (the scenario's, as the loop saw it)
+    print(f"valve moves at {[round(s, 3) for s in r.switch_times()]} s")
+    with open(sig, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "x", "p_s", "valves"])
+        for row in zip(r.t, x_meas, p_gauge, masks):
+            w.writerow([f"{row[0]:.6f}", f"{row[1]:.9e}", f"{row[2]:.6f}", int(row[3])])
+    cp = run_cli("estimate", "--model", MODEL, "--input", sig, "--output", out, check=True)
+    rows = list(csv.reader(open(out)))
+    return r, sig, rows, cp, d
+
+
+def _masks(rig, pipe):
+    return [layout(rig)[1][k] for k in pipe]
+
+
+def test_board_estimate_and_reconstruction(board_run):
+    r, _, rows, cp, _ = board_run
+    assert rows[0] == ["t", "f_hat", "valid", "quality", "y_hat"]
+    data = np.array(rows[1:], float)
+    assert len(data) == len(r.t) and "y_hat from the board's observer" in cp.stdout
+    t, f_hat, valid, y_hat = data[:, 0], data[:, 1], data[:, 2] > 0.5, data[:, 4]
+    # the steady middles of the segments: no valve move within 0.5 s (the law moves the valves
+    # in bursts after the frequency changes at 10 s)
+    for lo, hi, f in ((5.0, 9.5, 2.0), (16.5, 17.9, 4.5)):
+        assert not [s for s in r.switch_times() if lo - 0.5 < s < hi], (lo, hi)
+        sel = (t > lo) & (t < hi)
+        assert valid[sel].mean() > 0.9, (lo, valid[sel].mean())
+        err = np.max(np.abs(f_hat[sel & valid] / f - 1.0))
+        print(f"segment {f} Hz, t in [{lo}, {hi}] s: max relative error {err:.4f}, "
+              f"valid {100 * valid[sel].mean():.1f} %")
+        assert err < 0.02
+    late = t > 2.0
+    rel = np.sqrt(np.mean((y_hat[late] - r.y[late]) ** 2) / np.mean(r.y[late] ** 2))
+    print(f"y_hat rms error / y rms after 2 s: {rel:.4f}")
+    assert rel < 0.1
+
+
+def _write(path, header, rows):
+    path.write_text(",".join(header) + "\n" + "".join(",".join(map(str, r)) + "\n" for r in rows))
+    return path
+
+
+def test_other_headers_are_refused_naming_both_layouts(board_run):
+    d = board_run[4]
+    sig = _write(d / "bad_header.csv", ["t", "x", "p"], [[k / 1000, 0, 0] for k in range(50)])
+    cp = run_cli("estimate", "--model", MODEL, "--input", sig, "--output", d / "o.csv")
+    assert_one_line_error(cp, "t,y", "t,x,p_s,valves", "header is t,x,p", code=2)
+
+
+def test_a_bitmask_that_is_no_configuration_is_refused_naming_its_line(board_run, rig):
+    _, sig, _, _, d = board_run
+    lines = sig.read_text().splitlines()
+    # a bitmask of the pipes that is no configuration of the law (here: both open)
+    bad = min(set(range(2 ** len(rig.pipes))) - set(layout(rig)[1]))
+    cells = lines[7].split(",")
+    lines[7] = ",".join(cells[:3] + [str(bad)])
+    cp = run_cli("estimate", "--model", MODEL, "--input", _write_lines(d / "bad_mask.csv", lines),
+                 "--output", d / "o.csv")
+    assert_one_line_error(cp, "line 8", f"valves = {bad}", "not a configuration", code=2)
+    lines[7] = ",".join(cells[:3] + ["99"])  # beyond the pipes' bits
+    cp = run_cli("estimate", "--model", MODEL, "--input", _write_lines(d / "bad_mask.csv", lines),
+                 "--output", d / "o.csv")
+    assert_one_line_error(cp, "line 8", "valves = 99", code=2)
+
+
+def test_a_recording_at_another_rate_is_refused_naming_both(board_run):
+    _, sig, _, _, d = board_run
+    lines = sig.read_text().splitlines()
+    half = [lines[0]] + lines[1:4000:2]  # 500 Hz
+    cp = run_cli("estimate", "--model", MODEL, "--input", _write_lines(d / "slow.csv", half),
+                 "--output", d / "o.csv")
+    assert_one_line_error(cp, "sample rate 500 Hz", "sample_rate 1000 Hz", code=2)
+
+
+def _write_lines(path, lines):
+    path.write_text("\n".join(lines) + "\n")
+    return path
