@@ -222,12 +222,12 @@ def _estimate_board(args, rig, cfg) -> int:
     write_columns(args.output, header + ["y_hat"], out + [o[-1]])
     print(_estimate_message(args.output, t, fs, cfg.kind, tr) + ", y_hat from the board's observer")
     if args.plot:
-        _plot_estimate(args.plot, t, o[-1], tr, cfg.kind)
+        _plot_estimate(args.plot, t, o[-1], tr, cfg.kind, "y_hat (observer) [mm]")
         print(f"wrote {args.plot}")
     return 0
 
 
-def _plot_estimate(path, t, y, tr, kind):
+def _plot_estimate(path, t, y, tr, kind, ylabel="y [mm]"):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -238,7 +238,7 @@ def _plot_estimate(path, t, y, tr, kind):
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     a1.plot(t, 1e3 * y, lw=0.6)
-    a1.set_ylabel("y [mm]")
+    a1.set_ylabel(ylabel)
     f = np.where(tr.valid, tr.f_hat, np.nan)
     a2.plot(t, f, lw=1.0, label=f"{kind} estimate (valid samples)")
     a2.set_ylabel("frequency [Hz]")
