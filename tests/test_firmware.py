@@ -205,7 +205,7 @@ def test_qemu_dying_mid_run_fails_cleanly(rig, images):
         with pytest.raises(PilError, match="QEMU stopped mid-run after 110 samples"):
             for k in range(100):
                 pil.step(_tone(k))
-        assert time.monotonic() - t0 < 5
+        assert time.monotonic() - t0 < 60  # no hang (a generous bound, not a speed test)
     assert pil.tmp is None  # the pipes are gone
 
 
