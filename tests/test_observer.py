@@ -166,3 +166,113 @@ def test_a_base_motion_scenario_says_it_needs_an_actuator_lvdt(rig):
     run = run_scenario(with_lvdt, load_scenario(SCEN / "fig8_base.toml"), ["passive:narrow"],
                        progress=False)
     assert not run.notes
+
+
+def _with(rig, table, **kw):
+    t = dataclasses.replace(getattr(rig.file, table), **kw)
+    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, **{table: t}))
+
+
+def test_steady_filter_is_the_fixed_point_of_the_propagated_covariance(rig):
+    """Propagated long enough in one configuration, the covariance's gain is the steady gain."""
+    d = design(rig, [p.restriction for p in rig.pipes])
+    H = np.zeros((2, 6))
+    H[0, 0] = H[1, 2] = 1.0
+    for k in range(len(d.Ad)):
+        P = np.eye(6)
+        for _ in range(20000):
+            S = H @ P @ H.T + np.diag(d.Rm)
+            K = P @ H.T @ np.linalg.inv(S)
+            P = d.Ad[k] @ ((np.eye(6) - K @ H) @ P) @ d.Ad[k].T + d.Qd[k]
+        assert np.allclose(K, d.K[k], rtol=2e-2, atol=1e-5 * np.abs(d.K[k]).max())
+        assert np.allclose(np.linalg.inv(S), d.S_inv[k], rtol=2e-2)
+
+
+def test_steady_gain_observer_equals_the_propagated_one_after_convergence(rig):
+    """The same recording (the first 12 s of Fig. 9 on either pipe) through both gains
+    ([estimator] observer_gain): once the propagated covariance has settled (its slowest mode,
+    the narrow configuration's total air mass, takes ~5 s) y_hat agrees to 1e-4 of y."""
+    sc = load_scenario(SCEN / "fig9.toml")
+    ex = build_excitation(sc, rig, 1000.0)
+    n = 12000
+    ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
+                             f_true=ex.f_true[:n])
+    for k, pipe in enumerate(p.name for p in rig.pipes):
+        C, pp = fixed_schedule(rig, n, ex.t, f"passive:{pipe}")
+        r = run_fixed(rig, ex, C, pp, "p")
+        x_meas = r.x + ex.noise[:len(r.x)]
+        p_meas = r.pressures[:, 0] - rig.file.rig.atmospheric_pressure
+        out = {}
+        for gain in ("steady", "propagated"):
+            ob = BaseMotionObserver(rig, [p.restriction for p in rig.pipes],
+                                    dataclasses.replace(rig.file.estimator, observer_gain=gain),
+                                    initial_config=k)
+            assert ob.size == (7 if gain == "steady" else 28)
+            out[gain], _ = ob.run(x_meas, p_meas, controller_reference(rig), np.full(len(r.x), k))
+        late = r.t >= 8.0
+        scale = np.sqrt(np.mean(r.y[late] ** 2))
+        assert np.max(np.abs(out["steady"][late] - out["propagated"][late])) < 1e-4 * scale, pipe
+
+
+def _shared_loop(rig, f, n, amp=2e-3, f_hat=None):
+    """The shared law on the linear plant under y = amp sin(2 pi f t) (the narrow pipe held):
+    the base-motion observer alone (`BoardFront(estimate=False)`) and the law sharing it;
+    returns (y_hat, ydot_hat, w (tone filter), diag) per sample."""
+    from pneugen.control.transient import TransientLaw
+    from pneugen.control.kalman import SCALE, W_SCALE
+
+    rig = _with(rig, "controller", shared_observer=True, max_switch_rate=0.01, switch_burst=2.0)
+    law = TransientLaw(rig)
+    fr = BoardFront(rig, list(law.restrictions()), 0, rig.estimator, law.d.delay, estimate=False)
+    S = ca.SX.sym("S", fr.size)
+    X = ca.SX.sym("X", law.layout.size)
+    xm, pm, fh = ca.SX.sym("x"), ca.SX.sym("p"), ca.SX.sym("f")
+    ref = (0.0, rig.static_gauge_pressure)
+    ctx, _, _ = fr.sense(S, xm, pm, ref)
+    upd = fr.shared(ctx)
+    st, cfg, diag = law.step(X, fh, 1.0, xm, pm, ca.DM(list(ref)), ca.DM(
+        law.paper.coefficient_vector()), 1.0, upd)
+    step = ca.Function("s", [S, X, xm, pm, fh], [fr.commit(S, ctx, 0.0), st, upd.z, diag])
+    d = law.d
+    w = 2 * np.pi * f
+    Pi = np.array([[re, im] for re, im in __import__("pneugen.control.transient", fromlist=["x"])
+                   .pi_matrix(d.polys[0], w, d.row_scale)])
+    th = w * d.dt
+    R = np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]])
+    G = Pi @ R - d.Ad[0] @ Pi
+    s, x_law = np.array(fr.initial_state()), np.array(law.initial_state())
+    xi = Pi @ np.array([0.0, amp / W_SCALE])
+    rows = []
+    for k in range(n):
+        t = k * d.dt
+        wv = np.array([amp * np.sin(w * t), amp * np.cos(w * t)]) / W_SCALE
+        s, x_law, z, dg = (np.array(v).ravel() for v in step(
+            s, x_law, xi[0] * SCALE[0], ref[1] + xi[2] * SCALE[2], f if f_hat is None else f_hat))
+        rows.append(np.concatenate([z[4:6], x_law[:2], wv, dg]))
+        xi = d.Ad[0] @ xi + G @ wv
+    return law, np.array(rows)
+
+
+def test_shared_law_w_is_the_observers_y_and_ydot_over_omega(rig):
+    """Sharing the base-motion observer, the law's excitation phasor w (the tone filter on y_hat)
+    equals the observer's reconstruction (y_hat, ydot_hat / omega) once converged, within the
+    lag of the observer's ydot (a frequency-free base model; 1.3 degrees at 2 Hz on the narrow
+    pipe), and the true (y, ydot / omega)."""
+    from pneugen.control.kalman import W_SCALE, YD_SCALE
+
+    f = 2.0
+    law, rows = _shared_loop(rig, f, 3000)
+    late = slice(2000, None)
+    y_hat, yd_hat, w_law, w_true = rows[late, 0], rows[late, 1], rows[late, 2:4], rows[late, 4:6]
+    direct = np.column_stack([y_hat, yd_hat * (YD_SCALE / W_SCALE) / (2 * np.pi * f)])
+    amp = np.sqrt(np.mean(np.sum(w_true**2, 1)))
+    assert np.sqrt(np.mean(np.sum((w_law - direct) ** 2, 1))) < 0.03 * amp
+    assert np.sqrt(np.mean(np.sum((w_law - w_true) ** 2, 1))) < 0.01 * amp
+    assert np.all(rows[late, 6] == 1.0)  # healthy
+
+
+def test_shared_law_sees_a_wrong_frequency(rig):
+    """The tone filter's innovation tells the health monitor what the law's own filter's does:
+    a tone at 4.5 Hz read at an estimate of 2 Hz is not explained: unhealthy."""
+    _, rows = _shared_loop(rig, 4.5, 1500, f_hat=2.0)
+    assert np.mean(rows[500:, 6]) < 0.2

@@ -1,6 +1,7 @@
 """The transient-aware valve law (control/transient.py): its pieces against independent numerics,
 its observer, its fallbacks, its limits, and the rig loop."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 import scipy.linalg as sla
 
 from pneugen.control.laws import loop_law
-from pneugen.control.transient import LAYOUT, NZ, SCALE, W_SCALE, TransientLaw, pi_matrix
+from pneugen.control.transient import NZ, SCALE, W_SCALE, TransientLaw, pi_matrix
 from pneugen.errors import ModelFileError
 from pneugen.model import numeric as N
 from pneugen.model.rigfile import load_rig, parse_rig
@@ -26,9 +27,10 @@ def rig():
     return load_rig(MODEL)
 
 
-@pytest.fixture(scope="module")
-def law(rig):
-    return TransientLaw(rig)
+@pytest.fixture(scope="module", params=["steady", "propagated"])
+def law(rig, request):
+    """The law with its own observer, both gains ([controller] observer_gain)."""
+    return TransientLaw(rig, dataclasses.replace(rig.file.controller, observer_gain=request.param))
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +108,8 @@ def _simulate(rig, law, step, n, f=2.0, amp=2e-3, pressure=None, valid=1.0, f_ha
         states.append(X)
         cfgs.append(cfg)
         # the plant: exact step of the acting configuration (the law's own delay bookkeeping)
-        since = X[LAYOUT.index("since")]
-        acting = int(X[LAYOUT.index("cmd")]) if since >= d.delay else int(X[LAYOUT.index("prev")])
+        since = X[law.layout.index("since")]
+        acting = int(X[law.layout.index("cmd")]) if since >= d.delay else int(X[law.layout.index("prev")])
         Pi = Pis[acting]
         th = w * d.dt
         R = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]])
@@ -121,16 +123,16 @@ def test_observer_converges_on_the_linear_plant(rig, law, step):
     # the excitation phasor: amplitude 2 mm, recovered within 2 % after 2 s
     amp = np.hypot(z[2000:, 4], z[2000:, 5])
     assert np.all(np.abs(amp - 2.0) < 0.04)
-    assert np.all(S[2000:, LAYOUT.index("healthy_for")] > law.d.recover)
+    assert np.all(S[2000:, law.layout.index("healthy_for")] > law.d.recover)
 
 
 def test_missing_pressure_falls_back_to_the_paper_law_and_recovers(rig, law, step):
     bad = range(1500, 1600)
     S, cfg = _simulate(rig, law, step, 3500,
                        pressure=lambda k, p: float("nan") if k in bad else p)
-    h = S[:, LAYOUT.index("healthy_for")]
+    h = S[:, law.layout.index("healthy_for")]
     assert h[1550] == 0  # fault: diverged -> the paper law acts
-    assert np.all(cfg[1500:1600] == int(S[1550, LAYOUT.index("paper_pipe")]))
+    assert np.all(cfg[1500:1600] == int(S[1550, law.layout.index("paper_pipe")]))
     assert np.all(np.isfinite(S))  # NaN never enters the state
     assert h[-1] >= law.d.recover  # and it recovers
 
@@ -139,7 +141,7 @@ def test_a_wrong_pressure_reference_is_detected_as_divergence(rig, law, step):
     """A 5 kPa offset on the pressure (a wrong start-up reading, a drifting gauge): the innovation
     test trips, the covariance is reset, and the paper law acts until the observer is healthy."""
     S, _ = _simulate(rig, law, step, 4000, pressure=lambda k, p: p + (5e3 if k >= 2000 else 0.0))
-    h = S[:, LAYOUT.index("healthy_for")]
+    h = S[:, law.layout.index("healthy_for")]
     assert h[1999] >= law.d.recover
     assert np.min(h[2000:2300]) == 0
     # the offset is absorbed by the marginal (total air mass) mode: healthy again
@@ -157,10 +159,10 @@ def test_no_fallback_move_while_the_estimate_is_invalid(rig, law, step):
     pipe: they go back to it on a valid estimate only."""
     S, _ = _simulate(rig, law, step, 2000, f=4.5)
     X = S[-1].copy()
-    assert X[LAYOUT.index("paper_pipe")] == 1  # the paper's choice above f_tr: wide
-    X[LAYOUT.index("cmd")] = X[LAYOUT.index("prev")] = 0.0  # the valves on the narrow pipe
-    X[LAYOUT.index("since")] = 1e3
-    X[LAYOUT.index("tokens")] = law.d.burst
+    assert X[law.layout.index("paper_pipe")] == 1  # the paper's choice above f_tr: wide
+    X[law.layout.index("cmd")] = X[law.layout.index("prev")] = 0.0  # the valves on the narrow pipe
+    X[law.layout.index("since")] = 1e3
+    X[law.layout.index("tokens")] = law.d.burst
     mod2 = law.paper.coefficient_vector()
     ref = [0.0, rig.static_gauge_pressure]
     nan = float("nan")
@@ -217,3 +219,53 @@ def test_step_function_is_float_safe_and_finite_on_nan_inputs(law, step):
         out = step(X, f, v, x, p, [0.0, 2.5e5], mod2, 1.0)
         assert np.all(np.isfinite(np.array(out[0]))), args
         assert int(out[1]) in range(law.n_configs)
+
+
+def test_gain_table_is_the_steady_filter_at_its_grid_points_and_between(rig):
+    """[controller] observer_gain = steady: the table holds the steady filter (the discrete
+    Riccati equation per configuration and frequency) at its grid points, and the linear
+    interpolation between them stays within 3 % of the gain, with a stable error dynamics."""
+    from pneugen.control.transient import steady_filter
+
+    law = TransientLaw(rig, dataclasses.replace(rig.file.controller, observer_gain="steady"))
+    g = law.gains
+    import casadi as ca
+    om, cf = ca.SX.sym("om"), ca.SX.sym("c")
+    K, S_inv, noise = law.gain_lookup(om, cf)
+    look = ca.Function("look", [om, cf], [K, S_inv, ca.vertcat(*noise)])
+    H = np.zeros((2, NZ))
+    H[0, 0] = H[1, 2] = 1.0
+    u = np.linspace(1.0, g.u_max, 2 * g.points - 1)  # grid points and midpoints
+    for k in range(law.n_configs):
+        for j, uk in enumerate(u):
+            w = g.omega_lo * uk**4
+            Kt, St, nt = (np.array(v) for v in look(w, k))
+            Ke, Se, Pe = steady_filter(law.d, k, w)
+            tol = 1e-5 if j % 2 == 0 else 0.03
+            assert np.max(np.abs(Kt - Ke)) <= tol * np.max(np.abs(Ke)), (k, w)
+            assert np.max(np.abs(St - Se)) <= tol * np.max(np.abs(Se)), (k, w)
+            ne = [np.sum(Pt * Pe[:4, :4]) for Pt in law.d.P]
+            assert np.allclose(nt.ravel(), ne, rtol=max(tol, 1e-4))
+            th = w * law.d.dt
+            R = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]])
+            Pi = np.array(pi_matrix(law.d.polys[k], w, law.d.row_scale))
+            F = np.block([[law.d.Ad[k], Pi @ R - law.d.Ad[k] @ Pi], [np.zeros((2, 4)), R]])
+            assert np.max(np.abs(np.linalg.eigvals((np.eye(NZ) - Kt @ H) @ F))) < 1.0
+
+
+def test_steady_and_propagated_own_observers_agree_after_convergence(rig):
+    """The law's own observer with either gain on the same linear plant (2 Hz, no move): the
+    excitation phasor and the free-response estimate agree once the propagated covariance has
+    settled."""
+    out = {}
+    for gain in ("steady", "propagated"):
+        law = TransientLaw(rig, dataclasses.replace(rig.file.controller, observer_gain=gain))
+        S, cfg = _simulate(rig, law, law.step_function(), 4000)
+        assert np.all(cfg == cfg[0])
+        out[gain] = S[:, :NZ]
+    late = slice(3000, None)
+    amp = np.hypot(out["propagated"][late, 4], out["propagated"][late, 5])
+    dw = np.hypot(*(out["steady"][late, 4:6] - out["propagated"][late, 4:6]).T)
+    assert np.max(dw / amp) < 0.01
+    dx = np.abs(out["steady"][late, 0] - out["propagated"][late, 0])
+    assert np.max(dx) < 0.01 * np.max(np.abs(out["propagated"][late, 0]))

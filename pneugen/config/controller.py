@@ -61,8 +61,33 @@ class ControllerConfig:
                                          doc="transient law: relative error of the estimated "
                                              "frequency the significance test allows for (the "
                                              "forced response it shifts is no free energy)")
+    observer_gain: str = param("", one_of("steady", "propagated"), default="steady",
+                               doc="transient law, its own observer of (xi, w): 'steady': the "
+                                   "steady-state Kalman gain of the configuration acting at the "
+                                   "estimated frequency (the discrete Riccati equation on a "
+                                   "grid of frequencies, precomputed, interpolated); "
+                                   "'propagated': the covariance is propagated every sample "
+                                   "(21 more numbers of state, about 5 times the operations of "
+                                   "the observer) and restarted when the observer diverges")
     shared_observer: bool = param("", default=False,
-                                  doc="transient law: where the base-motion observer runs (the "
-                                      "board: measured = response, [estimator] source = "
-                                      "observer) use its state and innovation instead of the "
-                                      "law's own filter")
+                                  doc="transient law: take the rig state from the base-motion "
+                                      "observer (control/observer.py, the one the board's "
+                                      "estimator reads) and the excitation phasor from a tone "
+                                      "filter on its y_hat, instead of running the law's own "
+                                      "Kalman filter of (xi, w) with a propagated covariance")
+    observer_tone_time: float = param("s", in_range(0.005, 2.0), default=0.1,
+                                      doc="transient law, shared observer: time constant of the "
+                                          "tone filter that follows the excitation phasor w in "
+                                          "the observer's y_hat at the estimated frequency")
+    observer_tone_tolerance: float = param("", in_range(0.0, 1.0), default=0.05,
+                                           doc="transient law, shared observer: the tone "
+                                               "filter's innovation is normalised by the "
+                                               "observer's y error variance plus (this x the "
+                                               "tone's amplitude)^2 (the linearisation's error "
+                                               "grows with the stroke)")
+    observer_tone_hold: float = param("s", in_range(0.0, 1.0), default=0.1,
+                                      doc="transient law, shared observer: after a valve move "
+                                          "acts the tone filter coasts this long (the "
+                                          "observer's y_hat carries the move's transient; the "
+                                          "excitation does not change because the valves "
+                                          "moved)")

@@ -8,6 +8,7 @@ from .schema import in_range, one_of, param
 
 KINDS = ("harmonic", "chirp")
 SOURCES = ("observer", "direct")
+GAINS = ("steady", "propagated")
 MIN_WINDOW_SAMPLES = 16  # a window shorter than this is too short for the kernels' moments
 
 
@@ -74,6 +75,13 @@ class EstimatorConfig:
                                                  "pressure's std grows by this times the "
                                                  "estimated p_s - p_r (the linearised "
                                                  "pressure equalisation is not trusted)")
+
+    observer_gain: str = param("", one_of(*GAINS), default="steady",
+                               doc="observer: 'steady': the steady-state Kalman gain of the "
+                                   "configuration acting (precomputed per configuration, the "
+                                   "discrete Riccati equation; 7 numbers of state); "
+                                   "'propagated': the covariance is propagated every sample "
+                                   "(28 numbers of state, about 10 times the operations)")
 
     move_settle: float = param("s", in_range(0.0, 1.0), default=0.1,
                                doc="observer source: after a valve move no window starts for "

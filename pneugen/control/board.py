@@ -7,7 +7,9 @@ it into (f_hat, valid); the law decides (it may use the same observer update: `s
 observer is propagated under the configuration acting at the valves, which the front end tracks
 from its own commands and the valve delay (a command acts `delay` samples after it is issued).
 
-State: [estimator, observer, cmd, prev, since] (SX or numbers).
+State: [estimator, observer, cmd, prev, since] (SX or numbers). Without the estimate
+(`estimate=False`: a loop whose estimator reads another channel, or the oracle) the front end is
+the observer alone, for a law that shares it: [observer, cmd, prev, since].
 """
 
 from __future__ import annotations
@@ -29,13 +31,13 @@ class BoardFront:
     """Observer + re-armed estimator + the acting configuration, for one law's configurations."""
 
     def __init__(self, design_rig: Rig, restrictions, safe: int, cfg: EstimatorConfig,
-                 delay: int):
+                 delay: int, estimate: bool = True):
         self.observer = BaseMotionObserver(design_rig, restrictions, cfg, cfg.sample_rate, safe)
-        self.est = MoveAwareEstimator(cfg, safe)
-        self.cfg = self.est.cfg
+        self.est = MoveAwareEstimator(cfg, safe) if estimate else None
+        self.cfg = self.est.cfg if estimate else cfg
         self.safe = float(safe)
         self.delay = int(delay)
-        self._ne = self.est.size
+        self._ne = self.est.size if estimate else 0
         self._no = self.observer.size
 
     @property
@@ -43,8 +45,8 @@ class BoardFront:
         return self._ne + self._no + 3
 
     def initial_state(self) -> list[float]:
-        return (self.est.initial_state() + self.observer.initial_state()
-                + [self.safe, self.safe, BIG])
+        return ((self.est.initial_state() if self.est is not None else [])
+                + self.observer.initial_state() + [self.safe, self.safe, BIG])
 
     def sense(self, S, lvdt, p_meas, ref):
         """(context, f_hat, valid): the observer's update on the LVDT (m) and spring gauge
@@ -57,6 +59,8 @@ class BoardFront:
         ne, no = self._ne, self._no
         obs = S[ne:ne + no]
         upd, y_hat, _ = self.observer.update(obs, lvdt, p_meas, ca.DM(list(ref)))
+        if self.est is None:
+            return (upd, []), [None, None, None, y_hat]
         # a move is a change of the configuration the observer last propagated with
         floor = _sel(obs[no - 1], list(self.observer.d.y_noise))
         es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, obs[no - 1], CasadiOps,

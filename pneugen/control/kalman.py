@@ -28,15 +28,22 @@ def measurement_variances(sens) -> tuple[float, float]:
     return var_x, var_p
 
 
+def innovation(z, x_meas, p_meas, ref, x_limit: float, p_limit: float):
+    """(nu0, nu1, plausible) (SX): the innovation of (x, p_s) (scaled) against the state z (rows 0
+    and 2); an implausible sample (NaN, beyond the sensor's range) gives nu = -z (unused)."""
+    dx, dp = x_meas - ref[0], p_meas - ref[1]
+    plaus = ca.logic_and(ca.fabs(dx) < x_limit, ca.fabs(dp) < p_limit)
+    nu0 = ca.if_else(plaus, dx / SCALE[0], 0.0) - z[0]
+    nu1 = ca.if_else(plaus, dp / SCALE[2], 0.0) - z[2]
+    return nu0, nu1, plaus
+
+
 def measurement_update(z, P, x_meas, p_meas, ref, Rm, x_limit: float, p_limit: float):
     """(z_u, P_u, nis, plausible) (SX): the update with H = rows (x, p_s), K = P H^T S^-1,
     P_u = P - K H P (built symmetric), nis = nu^T S^-1 nu. An implausible sample (NaN, beyond
     the sensor's range) is skipped: z_u = z, P_u = P."""
     n = z.numel()
-    dx, dp = x_meas - ref[0], p_meas - ref[1]
-    plaus = ca.logic_and(ca.fabs(dx) < x_limit, ca.fabs(dp) < p_limit)
-    nu0 = ca.if_else(plaus, dx / SCALE[0], 0.0) - z[0]
-    nu1 = ca.if_else(plaus, dp / SCALE[2], 0.0) - z[2]
+    nu0, nu1, plaus = innovation(z, x_meas, p_meas, ref, x_limit, p_limit)
     S00, S01, S11 = P[0, 0] + Rm[0], P[0, 2], P[2, 2] + Rm[1]
     idet = 1.0 / (S00 * S11 - S01 * S01)
     i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
@@ -50,3 +57,13 @@ def measurement_update(z, P, x_meas, p_meas, ref, Rm, x_limit: float, p_limit: f
             Pu[i, j] = ca.if_else(plaus, P[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j], P[i, j])
             Pu[j, i] = Pu[i, j]
     return zu, Pu, nis, plaus
+
+
+def steady_update(z, x_meas, p_meas, ref, K, S_inv, x_limit: float, p_limit: float):
+    """(z_u, nis, plausible) (SX): the update with a fixed gain K (n x 2, SX or numbers) and
+    inverse innovation covariance S_inv (2 x 2): z_u = z + K nu, nis = nu^T S_inv nu; an
+    implausible sample is skipped (z_u = z, nis = 0)."""
+    nu0, nu1, plaus = innovation(z, x_meas, p_meas, ref, x_limit, p_limit)
+    zu = ca.if_else(plaus, z + K[:, 0] * nu0 + K[:, 1] * nu1, z)
+    nis = nu0 * (S_inv[0, 0] * nu0 + 2.0 * S_inv[0, 1] * nu1) + nu1 * (S_inv[1, 1] * nu1)
+    return zu, ca.if_else(plaus, nis, 0.0), plaus

@@ -29,6 +29,7 @@ class LoopLaw:
     safe: int
     step: object  # (state, f, valid, x_meas, p_meas[, shared]) -> (state_next, config, healthy)
     # (SX); shared: the base-motion observer's update, when it runs (`control.observer`)
+    shared: bool = False  # the law needs that update ([controller] shared_observer)
 
 
 @functools.lru_cache(maxsize=32)
@@ -97,9 +98,9 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
     mod2 = ca.DM(switching(rig, sample_rate, cfg).coefficient_vector())
 
     def step_t(cs, f, v, xm, pm, shared=None):
-        use = shared if cfg.shared_observer else None
+        use = shared if tl.shared else None
         st, c, diag = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0, use)
         return st, c, diag[0]
 
     return LoopLaw("transient", tl.initial_state(), [c.valves for c in tl.d.configs],
-                   list(tl.restrictions()), tl.paper.safe, step_t)
+                   list(tl.restrictions()), tl.paper.safe, step_t, tl.shared)

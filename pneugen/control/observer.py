@@ -14,10 +14,19 @@ estimate of y:
   d/dt (y, ydot) = (ydot, w);
 - the augmented system z = (xi, y, ydot) is discretised exactly (Van Loan: Ad = exp(Aa dt),
   Qd = int exp(Aa s) Qc exp(Aa s)^T ds), measured through H = rows (x, p_s), and observed by a
-  Kalman filter whose covariance is propagated (`kalman.measurement_update`, then
-  P+ = Ad_c P Ad_c^T + Qd_c); its steady state per configuration (the discrete Riccati
-  equation, `steady_gain`) gives the error dynamics (I - K_c H) Ad_c and the white-equivalent
-  noise of y_hat at f_tr (`y_noise`), the estimator's noise floor.
+  Kalman filter. `[estimator] observer_gain`:
+  - "steady" (default): the steady-state gain K_c of the configuration c the state was last
+    propagated under (the discrete Riccati equation per configuration, `steady_filter`,
+    precomputed): z_u = z + K_c nu, z+ = Ad_c z_u; nis = nu^T S_c^-1 nu with the steady
+    innovation covariance S_c. State: z and c (7 numbers). The propagated filter converges to
+    it between moves (its covariance does not depend on the measurements), so the two differ
+    only in the first second after start-up and, briefly, after a move
+    (tests/test_observer.py);
+  - "propagated": the covariance is propagated (`kalman.measurement_update`, then
+    P+ = Ad_c P Ad_c^T + Qd_c; 28 numbers of state, about ten times the operations), and
+    `observer_move_uncertainty` can widen it at a move.
+  The steady state per configuration gives the error dynamics (I - K_c H) Ad_c and the
+  white-equivalent noise of y_hat at f_tr (`y_noise`), the estimator's noise floor.
 
 Between moves the map y -> y_hat is (after the covariance settles) linear and time invariant,
 so a tone in y is a tone of the same frequency in y_hat, and the free response of the plant is
@@ -42,7 +51,10 @@ import scipy.linalg as sla
 from ..config.estimator import EstimatorConfig
 from ..model import numeric as N
 from ..model.rigfile import Rig
-from .kalman import SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances
+from typing import NamedTuple
+
+from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
+                     steady_update)
 from .transient import P0, _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
@@ -62,6 +74,10 @@ class ObserverDesign:
     y_noise: tuple  # per configuration: white-equivalent variance of y_hat's error (m^2)
     x_limit: float  # plausible |LVDT deviation| (m)
     p_limit: float  # plausible |pressure deviation| (Pa)
+    gain: str = "steady"  # [estimator] observer_gain
+    K: tuple = ()  # per configuration: the steady-state gain (6x2)
+    S_inv: tuple = ()  # per configuration: the steady innovation covariance's inverse (2x2)
+    P_post: tuple = ()  # per configuration: the steady covariance after the update (6x6)
 
 
 def augmented(rig: Rig, C_r: float) -> np.ndarray:
@@ -100,8 +116,10 @@ def design(rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
     Ads, Qds = zip(*(van_loan(augmented(rig, float(c)), Qc, dt) for c in restrictions))
     d = ObserverDesign(tuple(float(c) for c in restrictions), dt, Ads, Qds,
                        np.array(measurement_variances(sens)), cfg.observer_move_uncertainty,
-                       (), sens.lvdt_range, sens.pressure_range)
+                       (), sens.lvdt_range, sens.pressure_range, cfg.observer_gain)
     w_tr = math.sqrt(N.value(rig, "omega_tr_sq"))  # where the valve decision is made
+    K, S_inv, P_post = zip(*(steady_filter(d, k)[0:3] for k in range(len(Ads))))
+    d = dataclasses.replace(d, K=K, S_inv=S_inv, P_post=P_post)
     return dataclasses.replace(d, y_noise=tuple(y_noise(d, k, w_tr) for k in range(len(Ads))))
 
 
@@ -122,15 +140,25 @@ def y_noise(d: ObserverDesign, k: int, omega: float) -> float:
     return float(np.real(M @ Sig @ M.conj().T)[4, 4]) * W_SCALE**2
 
 
-def steady_gain(d: ObserverDesign, k: int) -> np.ndarray:
-    """The steady-state Kalman gain (6x2) of configuration k (the discrete Riccati equation,
-    solved for Aa - DESIGN_SHIFT I: the all-shut configuration's p_r is unobservable)."""
+def steady_filter(d: ObserverDesign, k: int):
+    """(K (6x2), S^-1 (2x2), P_post (6x6), P_prior (6x6)): the steady state of the Kalman
+    filter of configuration k, propagated under Ad_k: the discrete Riccati equation (solved for
+    Aa - DESIGN_SHIFT I: the all-shut configuration's p_r is unobservable)."""
     H = np.zeros((2, NZO))
     H[0, 0] = H[1, 2] = 1.0
     Ad = d.Ad[k] * math.exp(-DESIGN_SHIFT * d.dt)
     R = np.diag(d.Rm)
     P = sla.solve_discrete_are(Ad.T, H.T, d.Qd[k], R)
-    return P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    P = 0.5 * (P + P.T)
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    Pu = (np.eye(NZO) - K @ H) @ P
+    return K, np.linalg.inv(S), 0.5 * (Pu + Pu.T), P
+
+
+def steady_gain(d: ObserverDesign, k: int) -> np.ndarray:
+    """The steady-state Kalman gain (6x2) of configuration k (`steady_filter`)."""
+    return steady_filter(d, k)[0]
 
 
 def _tri():
@@ -146,10 +174,23 @@ def unpack_cov(flat) -> ca.SX:
     return P
 
 
+class ObserverUpdate(NamedTuple):
+    """What the measurement update hands on (to `predict`, and to a law that shares the
+    observer, `transient.shared_update`)."""
+
+    z: object  # z_u (SX, 6): xi (scaled), y (mm), ydot (cm/s) after the update
+    P: object  # its covariance (SX 6x6; "propagated"), or None ("steady": `P_steady`)
+    last: object  # the configuration the state was last propagated under (SX)
+    nis: object  # normalised innovation squared of this sample (SX; 0 if implausible)
+    plausible: object  # the sample was used (SX)
+    P_steady: tuple = ()  # "steady": per configuration, the constant covariance after the update
+
+
 class BaseMotionObserver:
     """The observer for one rig and one set of configurations (the law's): a Kalman filter of
-    z = (xi, y, ydot) whose covariance is propagated (21 values), so that after a move the
-    innovation goes where the uncertainty is."""
+    z = (xi, y, ydot), with the steady-state gain of the configuration acting (state: z, the
+    configuration last propagated: 7 numbers) or its covariance propagated (21 more), per
+    `[estimator] observer_gain`."""
 
     def __init__(self, rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
                  sample_rate: float | None = None, initial_config: int = 0):
@@ -157,33 +198,48 @@ class BaseMotionObserver:
         self.initial_config = int(initial_config)
 
     @property
+    def steady(self) -> bool:
+        return self.d.gain == "steady"
+
+    @property
     def size(self) -> int:
-        return NZO + len(_tri()) + 1  # z, its covariance, the configuration last propagated
+        # z, (its covariance,) the configuration last propagated
+        return NZO + (0 if self.steady else len(_tri())) + 1
 
     def initial_state(self) -> list[float]:
-        return ([0.0] * NZO + [float(P0[i]) if i == j else 0.0 for i, j in _tri()]
-                + [float(self.initial_config)])
+        cov = [] if self.steady else [float(P0[i]) if i == j else 0.0 for i, j in _tri()]
+        return [0.0] * NZO + cov + [float(self.initial_config)]
 
     def update(self, X, x_meas, p_meas, ref):
-        """Measurement update (SX, `kalman.measurement_update`): (update, y_hat (m), ydot_hat
-        (m/s)), update = (z_u, P_u, last configuration, nis, plausible). x_meas: LVDT (m),
-        p_meas: spring gauge pressure (Pa), ref: (x, p) of the start-up reading."""
+        """Measurement update (SX): (ObserverUpdate, y_hat (m), ydot_hat (m/s)). x_meas: LVDT
+        (m), p_meas: spring gauge pressure (Pa), ref: (x, p) of the start-up reading."""
         d = self.d
-        z, P = X[0:NZO], unpack_cov(X[NZO:NZO + len(_tri())])
-        zu, Pu, nis, plaus = measurement_update(z, P, x_meas, p_meas, ref, d.Rm, d.x_limit,
-                                                d.p_limit)
-        return (zu, Pu, X[-1], nis, plaus), zu[4] * W_SCALE, zu[5] * YD_SCALE
+        last = X[-1]
+        if self.steady:
+            K = _sel_mat(last, d.K)
+            S_inv = _sel_mat(last, d.S_inv, symmetric=True)
+            zu, nis, plaus = steady_update(X[0:NZO], x_meas, p_meas, ref, K, S_inv, d.x_limit,
+                                           d.p_limit)
+            upd = ObserverUpdate(zu, None, last, nis, plaus, d.P_post)
+        else:
+            z, P = X[0:NZO], unpack_cov(X[NZO:NZO + len(_tri())])
+            zu, Pu, nis, plaus = measurement_update(z, P, x_meas, p_meas, ref, d.Rm, d.x_limit,
+                                                    d.p_limit)
+            upd = ObserverUpdate(zu, Pu, last, nis, plaus)
+        return upd, zu[4] * W_SCALE, zu[5] * YD_SCALE
 
     def predict(self, upd, config):
-        """The next state (SX): z and P propagated one sample under `config` (the acting one).
-        At a move the linearised pressure equalisation is not trusted: p_r's variance grows by
-        (move_uncertainty (p_s - p_r))^2."""
+        """The next state (SX): z (and P) propagated one sample under `config` (the acting one).
+        "propagated": at a move the linearised pressure equalisation is not trusted: p_r's
+        variance grows by (move_uncertainty (p_s - p_r))^2."""
         zu, Pu, last = upd[:3]
+        F = _sel_mat(config, self.d.Ad)
+        if Pu is None:
+            return ca.vertcat(ca.mtimes(F, zu), config)
         moved = config != last
         dp = self.d.move_uncertainty * (zu[2] - zu[3])
         Pm = ca.SX(Pu)
         Pm[3, 3] = Pu[3, 3] + ca.if_else(moved, dp * dp, 0.0)
-        F = _sel_mat(config, self.d.Ad)
         Pp = ca.mtimes(F, ca.mtimes(Pm, F.T)) + _sel_mat(config, self.d.Qd, symmetric=True)
         return ca.vertcat(ca.mtimes(F, zu), *[Pp[i, j] for i, j in _tri()], config)
 

@@ -48,7 +48,8 @@ from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
-from .kalman import SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances
+from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
+                     steady_update)
 from .switching import SwitchingController
 
 LYAP_SHIFT = 1e-3  # 1/s: A - shift I for the Lyapunov equation (the marginal total-mass mode)
@@ -217,15 +218,24 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
 
 
 # ------------------------------------------------------------------------------- state layout
+OBSERVERS = ("propagated", "steady", "shared")
+
+
 @dataclass(frozen=True)
 class StateLayout:
-    """Positions in the law's state vector."""
+    """Positions in the law's state vector: its own observer (z, and with "propagated" the
+    covariance's upper triangle) or, "shared" (the base-motion observer's), the tone filter's
+    w; then the scalars."""
+
+    observer: str = "propagated"
 
     @property
     def names(self) -> list[str]:
-        return ([f"z{i}" for i in range(NZ)] + [f"P{i}{j}" for i, j in _tri_index()]
-                + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                   "healthy_for"])
+        obs = {"propagated": [f"z{i}" for i in range(NZ)] + [f"P{i}{j}" for i, j in _tri_index()],
+               "steady": [f"z{i}" for i in range(NZ)] + ["obs_age"],
+               "shared": ["w0", "w1"]}[self.observer]
+        return obs + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
+                      "healthy_for"]
 
     @property
     def size(self) -> int:
@@ -235,7 +245,7 @@ class StateLayout:
         return self.names.index(name)
 
 
-LAYOUT = StateLayout()
+LAYOUT = StateLayout()  # the law with its own observer, covariance propagated
 
 
 def _sel(idx, values):
@@ -297,16 +307,86 @@ def _rotate(w, c, s):
     return ca.vertcat(c * w[0] + s * w[1], -s * w[0] + c * w[1])
 
 
-def shared_update(shared, omega):
-    """(z_u, P_u, nis, plausible) of the law's observer from the base-motion observer's update:
-    xi as it is, the exosystem w = (y, ydot / omega) (mm) from its y (mm) and ydot (cm/s); P_u
-    its covariance of xi (the law uses no other block)."""
-    zo, Po, _, nis, plaus = shared
-    w1 = zo[5] * (YD_SCALE / W_SCALE) / omega
-    zu = ca.vertcat(zo[0:4], zo[4], w1)
-    Pu = ca.SX(NZ, NZ)
-    Pu[0:4, 0:4] = Po[0:4, 0:4]
-    return zu, Pu, nis, plaus
+def tone_gain(c1, s1, a: float):
+    """(l1, l2): the gain of the tone filter w = R w_prev + l (y - (R w_prev)_0) that puts the
+    poles of its error dynamics (I - l e_0^T) R at a e^(+-i theta) (the rotation R = [[c1, s1],
+    [-s1, c1]] of one sample at the estimated frequency, damped to the time constant
+    -dt / ln a): det(z I - (I - l e_0^T) R) = z^2 - (2 c1 - c1 l1 - s1 l2) z + 1 - l1
+    = z^2 - 2 a c1 z + a^2. Its innovation is then y notched at the estimated frequency (a
+    notch of width about 1 / (pi time constant) Hz), elsewhere y itself: no gain on the
+    slow drift of an observer's y (a real double pole would amplify it)."""
+    l1 = 1.0 - a * a
+    return l1, c1 * (1.0 - a) * (1.0 - a) / s1
+
+
+STEADY_SHIFT = 1.0  # 1/s: the steady filter's Riccati equation is solved for F e^(-shift dt)
+
+
+def steady_filter(d: TransientDesign, k: int, omega: float):
+    """(K (6x2), S^-1 (2x2), P_post (6x6)): the steady state of the law's own Kalman filter of
+    (xi, w) in configuration k with the exosystem rotating at omega (the discrete Riccati
+    equation of F(omega) = [[Ad, Pi R - Ad Pi], [0, R]], H = rows (x, p_s)). Solved for
+    F e^(-STEADY_SHIFT dt): a mode slower than a second gets the variance it reaches within
+    about a second. The propagated filter's covariance of the narrow configuration's nearly
+    marginal mode (the total air mass, a time constant of 5 s) grows for ~10 s after every
+    move, so the unshifted steady state overstates it, and with it the gain and the
+    significance floor, compared to the filter in operation (moves seconds apart); with the
+    shift the law matches the propagated one (docs/laws.md)."""
+    import scipy.linalg as sla
+
+    th = omega * d.dt
+    R = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]])
+    Pi = np.array(pi_matrix(d.polys[k], omega, d.row_scale))
+    F = np.block([[d.Ad[k], Pi @ R - d.Ad[k] @ Pi], [np.zeros((2, 4)), R]])
+    H = np.zeros((2, NZ))
+    H[0, 0] = H[1, 2] = 1.0
+    Rm = np.diag(d.Rm)
+    P = sla.solve_discrete_are(F.T * math.exp(-STEADY_SHIFT * d.dt), H.T, np.diag(d.Qd), Rm)
+    P = 0.5 * (P + P.T)
+    S = H @ P @ H.T + Rm
+    K = P @ H.T @ np.linalg.inv(S)
+    Pu = (np.eye(NZ) - K @ H) @ P
+    return K, np.linalg.inv(S), 0.5 * (Pu + Pu.T)
+
+
+@dataclass(frozen=True)
+class GainTable:
+    """The steady-state filter of every configuration on a grid of the estimated frequency,
+    uniform in u = (omega / omega_lo)^(1/4) (the gain is smooth in log omega; a fourth root
+    costs two square roots on the target, a logarithm a library call): per grid point and
+    configuration the gain K (12, row by row), S^-1 (00, 01, 11) and, per target pipe t, the
+    free energy of the steady state error trace(P_t Cov(xi)). Interpolated linearly
+    (`casadi.interpolant`, uniform grid: no search): configuration c's segment follows c - 1's
+    on one axis, x = u - 1 + c (u_max - 1 + h), so one table serves all."""
+
+    omega_lo: float
+    u_max: float
+    points: int
+    values: np.ndarray  # (n outputs, points x configurations)
+
+    @property
+    def step(self) -> float:
+        return (self.u_max - 1.0) / (self.points - 1)
+
+
+GAIN_POINTS = 24  # grid points per configuration (interpolation error of the gain < 2.5 %)
+GAIN_LAG = 0.010  # s: a move changes the steady gain this long after it acts
+STEADY_GRACE = 0.1  # s: after start and divergence the steady observer's innovation is not tested
+
+
+def gain_table(d: TransientDesign, f_lo: float, f_hi: float, points: int = GAIN_POINTS
+               ) -> GainTable:
+    w_lo, w_hi = 2 * math.pi * f_lo, 2 * math.pi * f_hi
+    u_max = (w_hi / w_lo) ** 0.25
+    u = np.linspace(1.0, u_max, points)
+    cols = []
+    for k in range(len(d.configs)):
+        for uk in u:
+            K, S_inv, Pu = steady_filter(d, k, w_lo * uk**4)
+            noise = [float(np.sum(Pt * Pu[:4, :4])) for Pt in d.P]
+            cols.append(np.concatenate([K.ravel(), [S_inv[0, 0], S_inv[0, 1], S_inv[1, 1]],
+                                        noise]))
+    return GainTable(w_lo, u_max, points, np.array(cols).T)
 
 
 class TransientLaw:
@@ -320,15 +400,50 @@ class TransientLaw:
         # the target: the paper's choice, with the law's own (smaller) hysteresis
         self.paper = SwitchingController(
             rig, dataclasses.replace(self.cfg, hysteresis=self.cfg.target_hysteresis), self.fs)
-        self.layout = LAYOUT
+        self.observer = "shared" if self.cfg.shared_observer else self.cfg.observer_gain
+        self.shared = self.observer == "shared"
+        self.layout = StateLayout(self.observer)
+        if self.shared:
+            self._shared_design(rig)
+        elif self.observer == "steady":
+            est = rig.file.estimator
+            self.gains = gain_table(self.d, est.f_min, est.f_max)
+            self.gain_lag = int(round(GAIN_LAG * self.fs))
+            self.grace = float(round(STEADY_GRACE * self.fs))
+            g = self.gains
+            grid = g.step * np.arange(g.points * self.n_configs)
+            self._gain_fn = ca.interpolant("pneugen_gain_table", "linear", [grid],
+                                           g.values.ravel(order="F"),
+                                           {"lookup_mode": ["exact"]})
+
+    def _shared_design(self, rig: Rig) -> None:
+        """The numbers the law takes from the base-motion observer it shares (the design the
+        board's front end builds: the same rig, configurations and rate): per configuration the
+        variance of y's error after the update (mm^2; the tone filter's innovation variance)
+        and, per target and configuration, the free energy of the observer's steady state
+        error, trace(P_t Cov(xi)) (mm^2 s; the significance floor)."""
+        from .observer import design as observer_design  # observer imports this module
+
+        od = observer_design(rig, self.restrictions(), rig.file.estimator, self.fs)
+        self.tone_a = math.exp(-self.d.dt / self.cfg.observer_tone_time)
+        self.tone_hold = float(self.d.delay + round(self.cfg.observer_tone_hold * self.fs))
+        self.tone_var = tuple(float(P[4, 4]) for P in od.P_post)
+        self.noise_table = tuple(tuple(float(np.sum(Pt * P[:4, :4])) for P in od.P_post)
+                                 for Pt in self.d.P)
 
     @property
     def n_configs(self) -> int:
         return len(self.d.configs)
 
     def initial_state(self) -> list[float]:
-        st = [0.0] * NZ
-        st += [float(P0[i]) if i == j else 0.0 for i, j in _tri_index()]
+        if self.shared:
+            st = [0.0, 0.0]
+        else:
+            st = [0.0] * NZ
+        if self.observer == "steady":
+            st += [0.0]  # obs_age
+        if self.observer == "propagated":
+            st += [float(P0[i]) if i == j else 0.0 for i, j in _tri_index()]
         safe = float(self.paper.safe)
         st += self.paper.initial_state()
         st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover)]
@@ -338,52 +453,144 @@ class TransientLaw:
     def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready, shared=None):
         """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
-        shared: the base-motion observer's update (`observer.BaseMotionObserver.update`): the
-        law then uses its state (xi, and w = (y, ydot / omega) from its y, ydot) and innovation
-        instead of running its own filter (whose entries of X are then carried unchanged).
-        Returns (state_next, configuration index, diagnostics (healthy, nis, J_stay))."""
+        shared: the base-motion observer's update (`observer.ObserverUpdate`), required with
+        `[controller] shared_observer`: the law then takes xi from it and w from its y through
+        the tone filter (`_tone_update`) instead of running its own filter (x_meas, p_meas and
+        ref are then unused). Returns (state_next, configuration index, diagnostics (healthy,
+        nis, J_stay))."""
         z, Pm, g = self._unpack(X)
         omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
-        zu, Pu, nis_f, healthy_for, healthy = self._update(z, Pm, g, x_meas, p_meas, ref,
-                                                           shared, omega)
+        c1, s1, Pis = self._forced(omega)
+        J_noise = None
+        if self.shared:
+            if shared is None:
+                raise ValueError("the transient law with [controller] shared_observer = true "
+                                 "needs the base-motion observer's update")
+            zu, nis_f, healthy_for, healthy = self._tone_update(g, shared, omega, c1, s1)
+            Pu = None
+        elif self.observer == "steady":
+            zu, nis_f, healthy_for, healthy, noise = self._steady_update(z, g, x_meas, p_meas,
+                                                                          ref, omega)
+            Pu = None
+        else:
+            zu, Pu, nis_f, healthy_for, healthy = self._update(z, Pm, g, x_meas, p_meas, ref)
         # ---- 2. the paper's law: the target (and the fallback)
         pst, target = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
                                       CasadiOps, [mod2[i] for i in range(mod2.numel())])
-        c1, s1, Pis = self._forced(omega)
-        want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega)
+        if self.shared:  # the observer's steady error: a constant per (target, configuration)
+            J_noise = _sel(target, [_sel(shared.last, list(row)) for row in self.noise_table])
+        elif self.observer == "steady":
+            J_noise = _sel(target, noise)
+        want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
+                                  J_noise)
         cmd_n, prev_n, since_n, tokens_n, applied = self._gate(g, want, target, valid, ready,
                                                                healthy)
-        zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied) if shared is None else (z, Pm)
-        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
-                                since_n, tokens_n, nis_f, healthy_for)
+        if self.shared:
+            obs_next = [zu[4], zu[5]]
+        elif self.observer == "steady":
+            obs_next = [self._predict_state(zu, Pis, c1, s1, applied), self._age_next]
+        else:
+            zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied)
+            obs_next = [zp, *[Pp[i, j] for i, j in _tri_index()]]
+        state_next = ca.vertcat(*obs_next, *pst, cmd_n, prev_n, since_n, tokens_n, nis_f,
+                                healthy_for)
         return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
     def _unpack(self, X):
-        """(observer state z, its covariance P, the named scalars) of the law's state."""
+        """(observer state z, its covariance P, the named scalars) of the law's state; steady:
+        (z, None, ...); sharing the base-motion observer: (None, None, the scalars and the tone
+        filter's w0, w1)."""
+        names = ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
+                 "healthy_for"]
+        if self.shared:
+            return None, None, {name: X[self.layout.index(name)] for name in names + ["w0", "w1"]}
+        g = {name: X[self.layout.index(name)] for name in names}
         z = X[0:NZ]
+        if self.observer == "steady":
+            g["obs_age"] = X[self.layout.index("obs_age")]
+            return z, None, g
         Pm = ca.SX(NZ, NZ)
         for k, (i, j) in enumerate(_tri_index()):
             Pm[i, j] = X[NZ + k]
             Pm[j, i] = X[NZ + k]
-        g = {name: X[self.layout.index(name)] for name in
-             ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for")}
         return z, Pm, g
 
-    def _update(self, z, Pm, g, x_meas, p_meas, ref, shared=None, omega=None):
-        """1. measurement update (x, p_s deviations from the start-up reading, scaled;
-        `kalman.measurement_update`, or the shared observer's), the innovation filter and the
-        observer's health."""
+    def gain_lookup(self, omega, config):
+        """(K (6x2), S^-1 (2x2), [trace(P_t Cov(xi)) per target pipe]) of the steady filter of
+        `config` at omega (SX; the table `gains`, interpolated; omega clamped to its range)."""
+        g = self.gains
+        u = ca.sqrt(ca.sqrt(omega / g.omega_lo))
+        u = ca.fmin(ca.fmax(u, 1.0), g.u_max)
+        out = self._gain_fn(u - 1.0 + config * (g.u_max - 1.0 + g.step))
+        K = ca.reshape(out[0:12], 2, 6).T
+        S_inv = ca.vertcat(ca.horzcat(out[12], out[13]), ca.horzcat(out[13], out[14]))
+        return K, S_inv, [out[15 + t] for t in range(self.d.n_pipes)]
+
+    def _steady_update(self, z, g, x_meas, p_meas, ref, omega):
+        """1. measurement update of the law's own observer with the steady-state gain of the
+        configuration it was last propagated under, at the estimated frequency (`gain_lookup`),
+        the innovation filter and the health (no covariance to restart on divergence: the
+        state converges at the steady filter's rate). The gain follows a move GAIN_LAG after it
+        acts: the propagated filter's gain takes 10-20 samples to move over to the new
+        configuration's, and stays nearer the old one until then."""
         d = self.d
-        if shared is None:
-            zu, Pu, nis, plaus = measurement_update(z, Pm, x_meas, p_meas, ref, d.Rm, d.x_limit,
-                                                    d.p_limit)
-        else:
-            zu, Pu, nis, plaus = shared_update(shared, omega)
+        last = ca.if_else(g["since"] >= d.delay + self.gain_lag, g["cmd"], g["prev"])
+        K, S_inv, noise = self.gain_lookup(omega, last)
+        zu, nis, plaus = steady_update(z, x_meas, p_meas, ref, K, S_inv, d.x_limit, d.p_limit)
+        # the propagated filter's innovation covariance is large after its start and after a
+        # reset, its innovation test quiet until it has converged: the steady one's innovation
+        # is not tested for STEADY_GRACE after either
+        age = g["obs_age"]
+        nis = ca.if_else(age < self.grace, 0.0, nis)
+        nis_f, healthy_for, healthy, diverged = self._health(g, nis, plaus)
+        self._age_next = ca.if_else(diverged, 0.0, ca.fmin(age + 1.0, 1e9))
+        return zu, nis_f, healthy_for, healthy, noise
+
+    def _health(self, g, nis, plaus):
+        """The innovation filter and the observer's health: (nis_f, healthy_for, healthy,
+        diverged)."""
+        d = self.d
         nis_f = g["nis"] + d.nis_alpha * (ca.if_else(plaus, nis, 0.0) - g["nis"])
         diverged = ca.logic_or(nis_f > self.cfg.observer_nis_limit, ca.logic_not(plaus))
         healthy_for = ca.if_else(diverged, 0.0, ca.fmin(g["healthy_for"] + 1.0, 1e9))
         healthy = healthy_for >= d.recover
-        nis_f = ca.if_else(diverged, 0.0, nis_f)
+        return ca.if_else(diverged, 0.0, nis_f), healthy_for, healthy, diverged
+
+    def _tone_update(self, g, shared, omega, c1, s1):
+        """1'. sharing the base-motion observer: (z_u = (xi, w), nis_f, healthy_for, healthy).
+        xi is the observer's. w = (y, ydot / omega) is the tone filter's: a harmonic oscillator at
+        the estimated frequency, w+ = R w + l nu, nu = y_hat - (R w)_0 (`tone_gain`, time
+        constant `observer_tone_time`), run on the observer's y_hat. Why not w = (y_hat,
+        ydot_hat / omega) itself: the observer's y is a frequency-free model (integrated white
+        noise), whose ydot_hat lags a tone (8 degrees at f_tr in the wide configuration), and
+        its innovation stays white when the estimated frequency is wrong; the tone filter's
+        innovation does not, so nis = the observer's (2 degrees of freedom) + nu^2 / var(y
+        error) (1) tells the health monitor, as the law's own filter's does, that the tone at
+        the estimated frequency does not explain the motion. On divergence w restarts from
+        (y_hat, ydot_hat / omega)."""
+        zo = shared.z
+        wp = _rotate(ca.vertcat(g["w0"], g["w1"]), c1, s1)
+        # after a move the observer's y_hat carries the move's transient: the tone coasts
+        coast = g["since"] < self.tone_hold
+        nu = ca.if_else(coast, 0.0, zo[4] - wp[0])
+        l1, l2 = tone_gain(c1, s1, self.tone_a)
+        w = wp + ca.vertcat(l1, l2) * nu
+        tol = self.cfg.observer_tone_tolerance
+        var = _sel(shared.last, list(self.tone_var)) + tol * tol * ca.sumsqr(wp)
+        nis = shared.nis + nu * nu / var
+        nis_f, healthy_for, healthy, diverged = self._health(g, nis, shared.plausible)
+        direct = ca.vertcat(zo[4], zo[5] * (YD_SCALE / W_SCALE) / omega)
+        w = ca.if_else(diverged, direct, w)
+        return ca.vertcat(zo[0:4], w), nis_f, healthy_for, healthy
+
+    def _update(self, z, Pm, g, x_meas, p_meas, ref):
+        """1. measurement update of the law's own observer (x, p_s deviations from the start-up
+        reading, scaled; `kalman.measurement_update`), the innovation filter and the observer's
+        health; diverged, the covariance restarts from P0."""
+        d = self.d
+        zu, Pu, nis, plaus = measurement_update(z, Pm, x_meas, p_meas, ref, d.Rm, d.x_limit,
+                                                d.p_limit)
+        nis_f, healthy_for, healthy, diverged = self._health(g, nis, plaus)
         Pu = ca.if_else(diverged, ca.diag(ca.DM(P0)), Pu)
         return zu, Pu, nis_f, healthy_for, healthy
 
@@ -420,9 +627,11 @@ class TransientLaw:
         s = (re - now[0, 0]) * w[0] + (im - now[0, 1]) * w[1]
         return P_t[0, 0] * s * s
 
-    def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy, omega):
+    def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy, omega, J_noise=None):
         """The configuration the law wants: the predicted free energy J of every configuration
-        a horizon after a command would act; a move must gain `band` and the noise floor."""
+        a horizon after a command would act; a move must gain `band` and the noise floor.
+        J_noise: the free energy of the observer's state error (default trace(P_t Cov(xi))
+        from Pu)."""
         d = self.d
         xi, w = zu[0:4], zu[4:6]
         P_t = _sel_mat(target, d.P, symmetric=True)
@@ -453,7 +662,8 @@ class TransientLaw:
         E_f = 0.5 * ca.sumsqr(w) * (x_re * x_re + x_im * x_im) * P_t[0, 0]
         # what the observer cannot resolve: the free energy of its own state error,
         # trace(P_t Cov(xi)); a move must gain more than `significance` times that
-        J_noise = sum(P_t[i, j] * Pu[i, j] for i in range(4) for j in range(4))
+        if J_noise is None:
+            J_noise = sum(P_t[i, j] * Pu[i, j] for i in range(4) for j in range(4))
         floor = self.cfg.significance * (J_noise + self._frequency_floor(omega, w, target, P_t,
                                                                          Pis))
         small = J_stay < ca.fmax(self.cfg.free_threshold * E_f, floor)
@@ -498,6 +708,16 @@ class TransientLaw:
         zp = ca.mtimes(F, zu)
         Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd))
         return zp, Pp
+
+    def _predict_state(self, zu, Pis, c1, s1, applied):
+        """4'. the state alone to the next sample under the configuration that acts."""
+        d = self.d
+        Pi_a = _sel(applied, Pis)
+        Ad_a = _sel_mat(applied, d.Ad)
+        w = zu[4:6]
+        xi = ca.mtimes(Ad_a, zu[0:4] - ca.mtimes(Pi_a, w))
+        w_n = _rotate(w, c1, s1)
+        return ca.vertcat(xi + ca.mtimes(Pi_a, w_n), w_n)
 
     def step_function(self, name: str = "pneugen_transient_step") -> ca.Function:
         """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready) -> (state_next, config,

@@ -132,7 +132,9 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
     front: the board's front end (`control.board`: the estimate from the base-motion observer
     on the LVDT and the pressure, against the start-up `reference`) instead of `est` on the
     measured channel."""
-    ne, nc = (front.size if front is not None else est.layout.size), len(law.state0)
+    ne = ((front.size if front is not None else 0)
+          + (est.layout.size if front is None or front.est is None else 0))
+    nc = len(law.state0)
     X = ca.SX.sym("ctl", ne + nc)
     q = ca.SX.sym("counts", 3)
     ftrue = ca.SX.sym("f_true")
@@ -140,11 +142,15 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
     la, pa = lvdt_adc(sens), pressure_adc(sens)
     m, lvdt = la.to_si(q[0], ca.if_else), la.to_si(q[1], ca.if_else)
     p_meas = pa.to_si(q[2], ca.if_else)
-    if front is None:
-        es_next, outs = est.step([X[i] for i in range(ne)], m, CasadiOps)
+    if front is None or front.est is None:
+        n_est = est.layout.size
+        es_next, outs = est.step([X[i] for i in range(n_est)], m, CasadiOps)
         f_hat, valid, shared = outs[0], outs[1], None
-    else:
-        ctx, f_hat, valid = front.sense(X[:ne], lvdt, p_meas, reference)
+    if front is not None:  # with the estimate, or the observer alone for the law
+        ctx, f_e, v_e = front.sense(X[n_est if front.est is None else 0:ne], lvdt, p_meas,
+                                    reference)
+        if front.est is not None:
+            f_hat, valid = f_e, v_e
         shared = front.shared(ctx)
     if oracle:
         # the true frequency is NaN where the excitation has none (NaN > 0 is false)
@@ -153,7 +159,12 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
         f_in, v_in = f_hat, valid
     cs_next, config, healthy = law.step(X[ne:], f_in, v_in, lvdt, p_meas, shared)
     out = ca.vertcat(config_masks(law, config), f_hat, valid, config, healthy)
-    fr_next = ca.vertcat(*es_next) if front is None else front.commit(X[:ne], ctx, config)
+    if front is None:
+        fr_next = ca.vertcat(*es_next)
+    elif front.est is None:
+        fr_next = ca.vertcat(*es_next, front.commit(X[n_est:ne], ctx, config))
+    else:
+        fr_next = front.commit(X[:ne], ctx, config)
     f = ca.Function("pneugen_python_controller", [X, q, ftrue], [ca.vertcat(fr_next, cs_next), out],
                     ["state", "counts", "f_true"], ["state_next", "out"])
     return f, ne + nc
@@ -189,13 +200,21 @@ class PythonCounts:
         self.law = loop_law(crig, self.est.cfg.sample_rate, law, reference=ref,
                             design_rig=design_rig)
         self.front = None if oracle else board_front(design_rig or crig, self.law, measured)
+        if self.front is None and self.law.shared:
+            # the law shares the base-motion observer: the observer alone (its estimator reads
+            # the measured channel, or the oracle the true frequency)
+            r = design_rig or crig
+            self.front = BoardFront(r, self.law.restrictions, self.law.safe, r.file.estimator,
+                                    Timing.of(r).valve_delay, estimate=False)
         self.f, self.size = python_controller(rig, self.est, self.law, oracle, self.front, ref)
         self.state = self.initial_state()
         self.f_true = math.nan
 
     def initial_state(self) -> np.ndarray:
-        est = self.est if self.front is None else self.front
-        return np.concatenate([est.initial_state(), self.law.state0])
+        parts = [] if self.front is None else [self.front.initial_state()]
+        if self.front is None or self.front.est is None:
+            parts.insert(0, self.est.initial_state())
+        return np.concatenate([*parts, self.law.state0])
 
     def step(self, counts) -> tuple[int, float, bool, float]:
         st, out = self.f(self.state, counts, self.f_true)
