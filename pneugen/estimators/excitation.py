@@ -40,9 +40,6 @@ class MoveAwareEstimator:
         lay = self.est.layout
         m = len(lay.chain_fields)
         self._active = [k * m + lay.chain_fields.index("active") for k in range(lay.K)]
-        base = lay.K * m
-        self._g = {name: base + lay.global_fields.index(name)
-                   for name in ("f_out", "valid", "since_valid", "noise")}
 
     @property
     def size(self) -> int:
@@ -51,28 +48,54 @@ class MoveAwareEstimator:
     def initial_state(self) -> list[float]:
         return self.est.initial_state() + [self.initial_config, BIG, 0.0, 0.0, BIG]
 
+    # The step is three pieces around the windowed estimator's (`WindowedEstimator.step`):
+    # `pre` (noise floor, move detection: on the globals and EXTRA), the windowed step, the
+    # chains' re-arming (`settle_chains`), then `post` (hold, output). Code generation emits
+    # `pre` with the windowed input piece and `post` with its output piece (`control.board`);
+    # the C API composes them exactly as `step` does.
+
     def step(self, state: list, y, config, ops=NumpyOps, noise_floor=None):
-        """One sample: (new_state, [f_hat, valid, quality(, phi2)]). config: the configuration that acted over the
-        last sample (a move is a change of it); noise_floor: the input's white-equivalent noise
-        variance is at least this (the observer's y_hat is smooth: its second differences, from
-        which the estimator tracks its noise, do not show its in-band error)."""
-        n = self.est.layout.size
-        last, since, f_hold, v_hold, since_est = state[n:n + 5]
-        est_state = list(state[:n])
+        """One sample: (new_state, [f_hat, valid, quality(, phi2)]). config: the configuration
+        that acted over the last sample (a move is a change of it); noise_floor: the input's
+        white-equivalent noise variance is at least this (the observer's y_hat is smooth: its
+        second differences, from which the estimator tracks its noise, do not show its in-band
+        error)."""
+        lay = self.est.layout
+        n = lay.size
+        chains, g = lay.split(list(state[:n]))
+        g, extra, settling = self.pre(g, list(state[n:n + len(EXTRA)]), config, ops, noise_floor)
+        new, outs = self.est.step(lay.join(chains, g), y, ops)
+        new = self.settle_chains(new, settling, ops)
+        chains, g = lay.split(new)
+        g, extra, outs = self.post(g, extra, outs, ops)
+        return lay.join(chains, g) + extra, outs
+
+    def pre(self, g: dict, extra: list, config, ops=NumpyOps, noise_floor=None):
+        """(globals, EXTRA, settling) before the windowed step: the noise floor, the move
+        (config != the last one), the estimate of the moment of the move (the globals' output,
+        still the previous sample's) held, the settling after it."""
+        last, since, f_hold, v_hold, since_est = extra
+        g2 = dict(g)
         if noise_floor is not None:
-            k = self._g["noise"]
-            est_state[k] = ops.fmax(est_state[k], noise_floor)
-        new, outs = self.est.step(est_state, y, ops)
-        f_est, v_est = outs[0], outs[1]
+            g2["noise"] = ops.fmax(g["noise"], noise_floor)
         moved = config != last
-        # the output of the moment of the move (the previous sample's) is what is held
-        f_prev, v_prev = state[self._g["f_out"]], state[self._g["valid"]]
-        f_hold = ops.where(moved, f_prev, f_hold)
-        v_hold = ops.where(moved, v_prev, v_hold)
+        f_hold = ops.where(moved, g["f_out"], f_hold)
+        v_hold = ops.where(moved, g["valid"], v_hold)
         since = ops.where(moved, 0.0, ops.fmin(since + 1.0, BIG))
-        settling = since < self.settle
+        return g2, [config, since, f_hold, v_hold, since_est], since < self.settle
+
+    def settle_chains(self, state: list, settling, ops=NumpyOps) -> list:
+        """While settling after a move every chain stops (none restarts before it ends)."""
+        new = list(state)
         for i in self._active:
             new[i] = ops.where(settling, 0.0, new[i])
+        return new
+
+    def post(self, g: dict, extra: list, outs: list, ops=NumpyOps):
+        """(globals, EXTRA, outputs) after the windowed step: the held estimate while no window
+        planned after the move is usable."""
+        _, since, f_hold, v_hold, since_est = extra
+        f_est, v_est = outs[0], outs[1]
         # held until the first window planned after the settling is complete (a window that
         # started later is short: noisy), while the held estimate is younger than move_hold
         full = self.settle + self.cfg.window_periods * self.cfg.sample_rate / ops.fmax(
@@ -84,8 +107,9 @@ class MoveAwareEstimator:
         f = ops.where(held, f_hold, f_est)
         v = ops.where(held, 1.0, v_est)
         # while held, the windows are planned from the held estimate
-        new[self._g["f_out"]] = f
-        new[self._g["valid"]] = v
-        new[self._g["since_valid"]] = ops.where(held, 0.0, new[self._g["since_valid"]])
+        g2 = dict(g)
+        g2["f_out"] = f
+        g2["valid"] = v
+        g2["since_valid"] = ops.where(held, 0.0, g["since_valid"])
         # the windowed estimator's further outputs (quality[, phi2]) follow, as they are
-        return list(new) + [config, since, f_hold, v_hold, since_est], [f, v, *outs[2:]]
+        return g2, [extra[0], since, f_hold, v_hold, since_est], [f, v, *outs[2:]]
