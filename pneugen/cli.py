@@ -249,15 +249,6 @@ def _plot_estimate(path, t, y, tr, kind, ylabel="y [mm]"):
     plt.close(fig)
 
 
-def _warn_python_only(rig, what: str) -> None:
-    """The board front end ([estimator] source = "observer") runs in the Python loop only: say
-    so wherever the generated C stands in for it (issue 13, item 5 open)."""
-    if rig.file.estimator.source == "observer":
-        warnings.warn(f"{what}: the generated C estimates from the measured channel directly "
-                      f"([estimator] source = 'direct'); the model file's source = 'observer' "
-                      f"(the base-motion observer) runs in the Python loop only")
-
-
 def cmd_generate(args) -> int:
     from .codegen.generate import check, generate
 
@@ -272,7 +263,6 @@ def cmd_generate(args) -> int:
                                f"{rig.source} (run `pneugen generate` and commit the result)")
         print(f"{out} is up to date ({time.perf_counter() - t0:.1f} s)")
         return 0
-    _warn_python_only(rig, "generate")
     res = generate(rig, out)
     print(f"generated {len(res['files'])} files into {out} in {res['seconds']:.1f} s")
     return 0
@@ -291,9 +281,13 @@ def cmd_simulate(args) -> int:
     ctl = None
     if args.controller == "c":
         from .codegen.sil import CController
+        from .sim.loop import c_rig
 
-        _warn_python_only(rig, "simulate --controller c")
-        ctl = CController(rig if damping is None else rig.with_damping(damping), "float")
+        # the C of the model file (with [estimator] source = "observer": the board front end;
+        # where the scenario measures the excitation, the estimator on that channel), on the
+        # plant with the damping asked for
+        ctl = CController(rig if damping is None else rig.with_damping(damping), "float",
+                          design=c_rig(rig, sc.file.loop.measured))
     run = run_scenario(rig, sc, modes, damping, progress=not args.json, c_controller=ctl,
                        plant_valve_delay=args.plant_valve_delay)
     paths = write_outputs(run, Path(args.out)) if args.out else {}
@@ -395,7 +389,6 @@ def cmd_firmware_build(args) -> int:
     from .firmware.build import build_all
 
     rig = _load(args)
-    _warn_python_only(rig, "firmware build")
     for k, img in build_all(rig).items():
         print(f"wrote {img.elf}")
         print("  " + img.memory_usage.strip().replace("\n", "\n  "))
@@ -425,10 +418,13 @@ def cmd_pil(args) -> int:
     import math
     import numpy as np
 
+    from .sim.loop import c_rig
+
     rig = _load(args)
-    _warn_python_only(rig, "pil")
     sc = load_scenario(args.scenario)
-    elf = Path(args.elf) if args.elf else pil_image(rig)
+    # the model file's image (the board front end); a scenario that measures the excitation
+    # runs the image that estimates from that channel (`sim.loop.c_rig`)
+    elf = Path(args.elf) if args.elf else pil_image(c_rig(rig, sc.file.loop.measured))
     fs = rig.estimator.sample_rate
     ex = build_excitation(sc, rig, fs)
     pr = run_pil(rig, ex, sc.file.loop.measured, elf)

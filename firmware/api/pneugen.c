@@ -11,19 +11,19 @@
 #define NC PNEUGEN_EST_CHAIN_SIZE
 #define NG PNEUGEN_EST_GLOB_SIZE
 
-#define MAX4(a, b, c, d) ((a) > (b) ? ((a) > (c) ? ((a) > (d) ? (a) : (d)) : ((c) > (d) ? (c) : (d))) \
-                                    : ((b) > (c) ? ((b) > (d) ? (b) : (d)) : ((c) > (d) ? (c) : (d))))
-#define SZ_ARG MAX4(pneugen_est_input_SZ_ARG, pneugen_est_evaluate_SZ_ARG, \
-                    pneugen_est_output_SZ_ARG, pneugen_controller_step_SZ_ARG)
-#define SZ_RES MAX4(pneugen_est_input_SZ_RES, pneugen_est_evaluate_SZ_RES, \
-                    pneugen_est_output_SZ_RES, pneugen_controller_step_SZ_RES)
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
-#define SZ_IW (MAX2(MAX4(pneugen_est_input_SZ_IW, pneugen_est_evaluate_SZ_IW, \
-                         pneugen_est_output_SZ_IW, pneugen_init_reading_SZ_IW), \
-                    pneugen_controller_step_SZ_IW) + 1)
-#define SZ_W (MAX2(MAX4(pneugen_est_input_SZ_W, pneugen_est_evaluate_SZ_W, \
-                        pneugen_est_output_SZ_W, pneugen_init_reading_SZ_W), \
-                   pneugen_controller_step_SZ_W) + 1)
+#define MAX4(a, b, c, d) MAX2(MAX2(a, b), MAX2(c, d))
+#if PNEUGEN_FRONT_OBSERVER
+#define FRONT_SZ(what) MAX2(MAX2(pneugen_front_input_SZ_##what, pneugen_front_output_SZ_##what), \
+                            pneugen_front_commit_SZ_##what)
+#else
+#define FRONT_SZ(what) 0
+#endif
+/* the largest work sizes of the functions the API calls (the update reuses the evaluate's) */
+#define SZ(what) MAX2(MAX4(pneugen_est_input_SZ_##what, pneugen_est_evaluate_SZ_##what, \
+                           pneugen_est_output_SZ_##what, pneugen_controller_step_SZ_##what), \
+                      MAX4(pneugen_est_update_SZ_##what, pneugen_init_reading_SZ_##what, \
+                           FRONT_SZ(what), 0))
 
 /* state. The generated functions never write over their inputs, so every state vector has two
  * buffers and a selector: a piece reads the current one and writes the other, then the selector
@@ -35,6 +35,25 @@ static unsigned char glob_sel;
 static int pos0;                        /* storage index of the chain in position 0 */
 static casadi_real ctl_buf[2][PNEUGEN_CTL_STATE_SIZE];
 static unsigned char ctl_sel;
+#if PNEUGEN_FRONT_OBSERVER
+/* the board front end (control/board.py): the base-motion observer's state, the estimator's
+ * re-arming at valve moves (EXTRA), the tracking of the acting configuration (the last command,
+ * the one before it, samples since the command); the observer's update passes from
+ * front_input to front_commit (and to a law that shares it) */
+static casadi_real obs_buf[2][PNEUGEN_FRONT_OBS_SIZE];
+static unsigned char obs_sel;
+static casadi_real extra_buf[2][PNEUGEN_FRONT_EXTRA_SIZE];
+static unsigned char extra_sel;
+static casadi_real track_buf[2][PNEUGEN_FRONT_TRACK_SIZE];
+static unsigned char track_sel;
+static casadi_real update[PNEUGEN_FRONT_UPDATE_SIZE];
+#define OBS obs_buf[obs_sel]
+#define OBS_NEXT obs_buf[obs_sel ^ 1]
+#define EXTRA extra_buf[extra_sel]
+#define EXTRA_NEXT extra_buf[extra_sel ^ 1]
+#define TRACK track_buf[track_sel]
+#define TRACK_NEXT track_buf[track_sel ^ 1]
+#endif
 static casadi_real mod2[PNEUGEN_MOD2_SIZE];
 static casadi_real ref[2]; /* (LVDT displacement, gauge pressure) of the start-up reading */
 static int initialised;
@@ -47,10 +66,11 @@ static int initialised;
 #define CTL_NEXT ctl_buf[ctl_sel ^ 1]
 
 /* work buffers */
-static const casadi_real *arg[SZ_ARG > pneugen_init_reading_SZ_ARG ? SZ_ARG : pneugen_init_reading_SZ_ARG];
-static casadi_real *res[SZ_RES > pneugen_init_reading_SZ_RES ? SZ_RES : pneugen_init_reading_SZ_RES];
-static casadi_int iw[SZ_IW];
-static casadi_real w[SZ_W];
+static const casadi_real *arg[SZ(ARG)];
+static casadi_real *res[SZ(RES)];
+static casadi_int iw[SZ(IW) + 1];
+static casadi_real w[SZ(W) + 1];
+static int stepped; /* a step ran since power-on */
 
 static void copy(casadi_real *dst, const casadi_real *src, int n) {
   int i;
@@ -68,6 +88,12 @@ void pneugen_reset(void) {
   ctl_sel = 0;
   copy(CTL, pneugen_ctl_state_init, PNEUGEN_CTL_STATE_SIZE);
   copy(mod2, pneugen_mod2_nominal, PNEUGEN_MOD2_SIZE);
+#if PNEUGEN_FRONT_OBSERVER
+  obs_sel = extra_sel = track_sel = 0;
+  copy(OBS, pneugen_front_obs_init, PNEUGEN_FRONT_OBS_SIZE);
+  copy(EXTRA, pneugen_front_extra_init, PNEUGEN_FRONT_EXTRA_SIZE);
+  copy(TRACK, pneugen_front_track_init, PNEUGEN_FRONT_TRACK_SIZE);
+#endif
   ref[0] = (casadi_real)0;
   ref[1] = PNEUGEN_P_GAUGE_NOMINAL;
   pos0 = 0;
@@ -152,6 +178,7 @@ int pneugen_step_counts(int32_t measured, int32_t lvdt, int32_t pressure, pneuge
                       reading(pressure, p_top, pneugen_pressure_from_counts(pressure)), out);
 }
 
+#if !PNEUGEN_FRONT_OBSERVER
 /* estimator 1: input (faults, noise estimate); the sample's value and whether it is good */
 static void est_input(casadi_real sample, casadi_real *yv, casadi_real *good) {
   arg[0] = GLOB;
@@ -162,6 +189,7 @@ static void est_input(casadi_real sample, casadi_real *yv, casadi_real *good) {
   pneugen_est_input(arg, res, iw, w, 0);
   glob_sel ^= 1;
 }
+#endif
 
 /* estimator 2-3: every chain accumulates the sample; the chain in position 0 is evaluated (and
  * maybe restarted): its weight, frequency and likelihood */
@@ -191,14 +219,15 @@ static void est_chains(casadi_real *yv, casadi_real *good, casadi_real *w0, casa
   glob_sel ^= 1;
 }
 
-/* estimator 4: the weighted mean of the usable chains, in position order; then rotate */
+/* estimator 4: the weighted mean of the usable chains, in position order; then rotate. With the
+ * board front end, its output piece: the windowed one, then the estimate held across a move */
 static void est_output(casadi_real *w0, casadi_real *f0, casadi_real *L0, casadi_real *f_hat,
                        casadi_real *valid, casadi_real *quality) {
   casadi_real ws[K], wfs[K], wqs[K];
 #if PNEUGEN_EST_CHIRP
   casadi_real phi2;
 #endif
-  int p, k;
+  int p, k, r = 0;
   for (p = 0; p < K; ++p) {
     k = (pos0 + p) % K;
     ws[p] = CHAIN(k)[PNEUGEN_EST_W_INDEX];
@@ -212,16 +241,93 @@ static void est_output(casadi_real *w0, casadi_real *f0, casadi_real *L0, casadi
   arg[4] = f0;
   arg[5] = L0;
   arg[6] = GLOB;
-  res[0] = GLOB_NEXT;
-  res[1] = f_hat;
-  res[2] = valid;
-  res[3] = quality;
-#if PNEUGEN_EST_CHIRP
-  res[4] = &phi2;
+  res[r++] = GLOB_NEXT;
+#if PNEUGEN_FRONT_OBSERVER
+  arg[7] = EXTRA;
+  res[r++] = EXTRA_NEXT;
 #endif
+  res[r++] = f_hat;
+  res[r++] = valid;
+  res[r++] = quality;
+#if PNEUGEN_EST_CHIRP
+  res[r++] = &phi2;
+#endif
+#if PNEUGEN_FRONT_OBSERVER
+  pneugen_front_output(arg, res, iw, w, 0);
+  extra_sel ^= 1;
+#else
   pneugen_est_output(arg, res, iw, w, 0);
+#endif
   glob_sel ^= 1;
   pos0 = (pos0 + 1) % K; /* rotate: the next chain moves to position 0 */
+}
+
+#if PNEUGEN_FRONT_OBSERVER
+/* front 1: the observer's measurement update on the LVDT and the pressure (against the start-up
+ * reading), the move detection and noise floor of the estimator, its input piece on y_hat */
+static void front_input(casadi_real *lvdt, casadi_real *p_gauge, casadi_real *yv,
+                        casadi_real *good, casadi_real *settling, casadi_real *y_hat) {
+  arg[0] = OBS;
+  arg[1] = lvdt;
+  arg[2] = p_gauge;
+  arg[3] = ref;
+  arg[4] = GLOB;
+  arg[5] = EXTRA;
+  res[0] = update;
+  res[1] = GLOB_NEXT;
+  res[2] = EXTRA_NEXT;
+  res[3] = yv;
+  res[4] = good;
+  res[5] = settling;
+  res[6] = y_hat;
+  pneugen_front_input(arg, res, iw, w, 0);
+  glob_sel ^= 1;
+  extra_sel ^= 1;
+}
+
+/* front 2: while settling after a move every chain stops (MoveAwareEstimator.settle_chains) */
+static void front_settle(casadi_real settling) {
+  int k;
+  if (settling > (casadi_real)0.5)
+    for (k = 0; k < K; ++k) CHAIN(k)[PNEUGEN_EST_ACTIVE_INDEX] = (casadi_real)0;
+}
+
+/* front 3: the configuration commanded (acting `delay` samples later) and the observer's
+ * prediction under the one acting over the next sample */
+static void front_commit(casadi_real *config, casadi_real delay) {
+  arg[0] = update;
+  arg[1] = TRACK;
+  arg[2] = config;
+  arg[3] = &delay;
+  res[0] = OBS_NEXT;
+  res[1] = TRACK_NEXT;
+  pneugen_front_commit(arg, res, iw, w, 0);
+  obs_sel ^= 1;
+  track_sel ^= 1;
+}
+#endif
+
+/* the estimate of one sample, in the order of the Python step (estimators/windowed.py, and
+ * control/board.py with the front end); y: the estimator's input (y_hat, or the sample) */
+static void estimate(casadi_real sample, casadi_real *lvdt, casadi_real *p_gauge, casadi_real *y,
+                     casadi_real *good, casadi_real *f_hat, casadi_real *valid,
+                     casadi_real *quality) {
+  casadi_real yv, w0, f0, L0;
+#if PNEUGEN_FRONT_OBSERVER
+  casadi_real settling;
+  (void)sample;
+  front_input(lvdt, p_gauge, &yv, good, &settling, y);
+#else
+  (void)lvdt;
+  (void)p_gauge;
+  est_input(sample, &yv, good);
+  *y = sample;
+#endif
+  est_chains(&yv, good, &w0, &f0, &L0);
+  est_output(&w0, &f0, &L0, f_hat, valid, quality);
+#if PNEUGEN_FRONT_OBSERVER
+  front_settle(settling);
+#endif
 }
 
 /* 5. controller (held until initialised). Paper law: the pipe with the lowest |X/Y| at f_hat.
@@ -240,6 +346,9 @@ static int controller(casadi_real *f_hat, casadi_real valid, casadi_real *lvdt,
   arg[5] = ref;
   arg[6] = mod2;
   arg[7] = &ready;
+#if PNEUGEN_LAW_SHARED
+  arg[8] = update; /* the front end's observer update: the law's observer */
+#endif
   res[0] = CTL_NEXT;
   res[1] = pipe;
   res[2] = diag;
@@ -259,26 +368,45 @@ static int controller(casadi_real *f_hat, casadi_real valid, casadi_real *lvdt,
 #endif
 }
 
+static void fill(pneugen_out_t *out, casadi_real f_hat, casadi_real quality, casadi_real valid,
+                 casadi_real pipe, int healthy, casadi_real good, casadi_real y) {
+  if (!out) return;
+  out->f_hat = f_hat;
+  out->quality = quality;
+  out->valid = valid > (casadi_real)0.5;
+  out->pipe = (int)(pipe + (casadi_real)0.5);
+  if (out->pipe < 0 || out->pipe >= PNEUGEN_N_CONFIGS) out->pipe = PNEUGEN_SAFE_CONFIG;
+  out->valves = pneugen_config_valves[out->pipe];
+  out->healthy = healthy;
+  out->initialised = initialised;
+  out->sample_good = good > (casadi_real)0.5;
+  out->y = y;
+}
+
 int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out) {
-  casadi_real yv, good, w0, f0, L0, f_hat, valid, quality, pipe;
+  casadi_real good, f_hat, valid, quality, pipe, y;
   int healthy;
-  static int first = 1;
-  if (first && !initialised) pneugen_reset();
-  first = 0;
-  est_input(sample, &yv, &good);
-  est_chains(&yv, &good, &w0, &f0, &L0);
-  est_output(&w0, &f0, &L0, &f_hat, &valid, &quality);
+  if (!stepped && !initialised) pneugen_reset();
+  stepped = 1;
+  estimate(sample, &lvdt, &p_gauge, &y, &good, &f_hat, &valid, &quality);
   healthy = controller(&f_hat, valid, &lvdt, &p_gauge, &pipe);
-  if (out) {
-    out->f_hat = f_hat;
-    out->quality = quality;
-    out->valid = valid > (casadi_real)0.5;
-    out->pipe = (int)(pipe + (casadi_real)0.5);
-    if (out->pipe < 0 || out->pipe >= PNEUGEN_N_CONFIGS) out->pipe = PNEUGEN_SAFE_CONFIG;
-    out->valves = pneugen_config_valves[out->pipe];
-    out->healthy = healthy;
-    out->initialised = initialised;
-    out->sample_good = good > (casadi_real)0.5;
-  }
+#if PNEUGEN_FRONT_OBSERVER
+  front_commit(&pipe, (casadi_real)PNEUGEN_FRONT_DELAY);
+#endif
+  fill(out, f_hat, quality, valid, pipe, healthy, good, y);
   return 0;
 }
+
+#if PNEUGEN_FRONT_OBSERVER
+int pneugen_front_step(casadi_real lvdt, casadi_real p_gauge, int config, pneugen_out_t *out) {
+  casadi_real good, f_hat, valid, quality, y, c;
+  if (config < 0 || config >= PNEUGEN_N_CONFIGS) return 1;
+  if (!stepped && !initialised) pneugen_reset();
+  stepped = 1;
+  c = (casadi_real)config;
+  estimate((casadi_real)0, &lvdt, &p_gauge, &y, &good, &f_hat, &valid, &quality);
+  front_commit(&c, (casadi_real)0); /* acting from this sample on */
+  fill(out, f_hat, quality, valid, c, 1, good, y);
+  return 0;
+}
+#endif

@@ -1,9 +1,19 @@
-/* pneugen C API: the rig controller's estimator, controller and start-up routine.
+/* pneugen C API: the rig controller's front end, estimator, controller and start-up routine.
  *
  * Hand-written (not generated). It owns the static state and work buffers of the generated
  * functions (generated/pneugen_*.c) and composes the estimator's pieces exactly as
  * pneugen.estimators.windowed.WindowedEstimator.step does: input, the update of every chain,
  * the evaluation of the chain in position 0, the output, then the rotation of the chains.
+ *
+ * With PNEUGEN_FRONT_OBSERVER (pneugen_model.h: the model file's [estimator] source =
+ * "observer", the board's configuration) the estimator reads the base motion y_hat that the
+ * base-motion observer reconstructs from the LVDT, the spring pressure and the configuration
+ * the controller commanded, re-armed at every valve move, exactly as
+ * pneugen.control.board.BoardFront does (pneugen.sim.loop.PythonCounts): front_input (the
+ * observer's update, the move detection, the estimator's input on y_hat), the chains, the
+ * front's output (the estimate held across a move), the chains' re-arming, the controller,
+ * front_commit (the configuration acting after the valve delay, the observer's prediction).
+ * Without it (source = "direct") the estimator reads the measured channel.
  *
  * No malloc, no stdio, no recursion; every buffer is static and sized from the generated
  * headers. Single-threaded: call pneugen_step from one context (the sample interrupt). */
@@ -27,7 +37,8 @@ typedef struct {
   unsigned valves;      /* bit k set: the valve of pipe k is open */
   int healthy;          /* transient law: 1 = the observer is trusted (0: the paper law acts) */
   int initialised;      /* 1: the coefficients come from a plausible static reading */
-  int sample_good;      /* 0: the sample was NaN/inf/absurd or the sensor is stuck */
+  int sample_good;      /* 0: the estimator's input was NaN/inf/absurd or stuck */
+  casadi_real y;        /* the estimator's input: the observer's y_hat (m), or the sample */
 } pneugen_out_t;
 
 typedef struct {
@@ -56,11 +67,22 @@ casadi_real pneugen_pressure_from_counts(int32_t counts); /* Pa, gauge */
  * on a rail (0 or 2^bits - 1) is no reading (NaN below). The one counts -> SI conversion. */
 int pneugen_step_counts(int32_t measured, int32_t lvdt, int32_t pressure, pneugen_out_t *out);
 
-/* One sample: `sample` is the estimator's measured channel (m: the LVDT's displacement on the
- * rig), `lvdt` the LVDT's displacement (m) and `p_gauge` the spring's gauge pressure (Pa), read
- * by the transient law's observer (the paper law ignores them). NaN marks a failed reading.
+/* One sample: `sample` is the estimator's measured channel (m; unused with the front end, whose
+ * estimator reads the observer's y_hat), `lvdt` the LVDT's displacement (m) and `p_gauge` the
+ * spring's gauge pressure (Pa), read by the front end's observer and the transient law's (the
+ * paper law ignores them). NaN marks a failed reading. The configuration the controller
+ * commands is the front end's valve state (it acts PNEUGEN_FRONT_DELAY samples later).
  * Always returns 0; never writes NaN. */
 int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out);
+
+#if PNEUGEN_FRONT_OBSERVER
+/* The front end alone, on a recording: the LVDT (m), the spring gauge pressure (Pa) and the
+ * configuration acting from this sample on (as pneugen.control.board.BoardFront.replay; the
+ * front starts in PNEUGEN_SAFE_CONFIG). Fills f_hat, quality, valid, y, sample_good and pipe =
+ * config; the controller does not run. Returns 1 (and does nothing) for a configuration out of
+ * range, else 0. */
+int pneugen_front_step(casadi_real lvdt, casadi_real p_gauge, int config, pneugen_out_t *out);
+#endif
 
 /* Back to the power-on state (not initialised, safe pipe). */
 void pneugen_reset(void);

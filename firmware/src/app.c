@@ -5,7 +5,8 @@
  * generated routine). An implausible reading (or a pressure sensor at a rail) is a refusal to
  * run: the valves stay in the safe configuration and the fault code stays set until reset.
  *
- * Each iteration: the LVDT sample -> pneugen_step (estimator + controller) -> valves. Faults
+ * Each iteration: the LVDT and pressure samples -> pneugen_step_counts (front end, estimator,
+ * controller) -> valves. Faults
  * (LVDT at a rail, LVDT stuck, a non-finite output, a missed deadline) put the valves in the
  * safe configuration and count one fault per onset; the controller's command returns after
  * PNEUGEN_FW_RECOVER_SAMPLES clean samples. The watchdog is kicked once per iteration that
@@ -36,6 +37,7 @@ static struct {
   uint32_t faults, fault_count;
   int32_t recover;   /* clean samples still to wait before the controller drives the valves */
   int32_t stuck;     /* consecutive samples the estimator flagged stuck */
+  int32_t lvdt_last, lvdt_same; /* the front end's LVDT: the last count, identical repeats */
   uint32_t boot_faults;
 } s;
 
@@ -49,6 +51,8 @@ void app_init(void) {
   s.fault_count = 0;
   s.recover = 0;
   s.stuck = 0;
+  s.lvdt_last = -1;
+  s.lvdt_same = 0;
   s.boot_faults = 0;
   pneugen_reset();
   hal_set_valves(SAFE_VALVES);
@@ -88,6 +92,13 @@ static void run(hal_report_t *r, uint32_t start) {
    * skips it and the valves follow the paper law until it has recovered */
   if (mc <= 0 || mc >= LVDT_MAX) faults |= APP_FAULT_SENSOR_RANGE;
   pneugen_step_counts(mc, z, pc, &o);
+#if PNEUGEN_FRONT_OBSERVER
+  /* the estimator reads the observer's y_hat, which a frozen LVDT does not freeze: the LVDT's
+   * own count is tested as the estimator tests its input (stuck_samples identical repeats) */
+  s.lvdt_same = (z == s.lvdt_last) ? s.lvdt_same + 1 : 0;
+  s.lvdt_last = z;
+  if (PNEUGEN_EST_STUCK_SAMPLES > 0 && s.lvdt_same >= PNEUGEN_EST_STUCK_SAMPLES) o.sample_good = 0;
+#endif
   if (!o.sample_good && !(faults & APP_FAULT_SENSOR_RANGE)) {
     if (++s.stuck >= PNEUGEN_FW_STUCK_FAULT_SAMPLES) faults |= APP_FAULT_SENSOR_STUCK;
   } else {

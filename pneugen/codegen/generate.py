@@ -2,7 +2,10 @@
 
 Emitted (one C file and header per group, prefix `pneugen_`):
     pneugen_estimator.c/.h   the four pieces of the windowed estimator's step (input, update,
-                             evaluate, output; `WindowedEstimator.piece_functions`)
+                             evaluate, output; `WindowedEstimator.piece_functions`) and, with
+                             [estimator] source = "observer", the board front end's three
+                             (front_input, front_output, front_commit:
+                             `control.board.BoardFront.piece_functions`)
     pneugen_controller.c/.h  the switching controller's step, |X/Y|^2 coefficients as an input
     pneugen_init.c/.h        the start-up routine: static (p, z) reading -> M, omega_tr, f_tr,
                              T_tr, valid, the coefficients (`identify.mass`)
@@ -33,6 +36,7 @@ import numpy as np
 from .. import __version__
 from ..config.timing import Timing
 from ..control import laws
+from ..control.board import BoardFront
 from ..errors import ModelFileError, PneugenError
 from ..estimators.windowed import WindowedEstimator
 from . import pil_protocol
@@ -41,6 +45,7 @@ from ..model.formulas import formulas
 from ..model.rigfile import Rig
 from ..toolchain import BUILD, GENERATED, PKG
 from ..model.sensors import lvdt_adc, pressure_adc
+from ..sim.loop import board_front
 from .floatclean import float_clean, float_clean_problems, void_unused
 
 DEFAULT_OUT = GENERATED
@@ -89,14 +94,34 @@ def validate(rig: Rig) -> None:
         raise ModelFileError(f"{rig.source}: omega_tr is not finite")
 
 
+def front_of(rig: Rig) -> BoardFront | None:
+    """The board's front end the C runs ([estimator] source = "observer": the base-motion
+    observer and the re-armed estimator, `sim.loop.board_front` of the board's configuration),
+    or None (source = "direct": the estimator on the measured channel)."""
+    return board_front(rig, laws.loop_law(rig, rig.estimator.sample_rate), "response")
+
+
 def functions(rig: Rig, prefix: str = "pneugen_") -> dict[str, list[ca.Function]]:
     """The CasADi functions per output file stem."""
     est = WindowedEstimator(rig.estimator)
+    front = front_of(rig)
+    pieces = list(est.piece_functions(prefix).values())
+    if front is not None:
+        pieces += list(front.piece_functions(prefix).values())
     return {
-        f"{prefix}estimator": list(est.piece_functions(prefix).values()),
-        f"{prefix}controller": [laws.step_function(rig, f"{prefix}controller_step")],
+        f"{prefix}estimator": pieces,
+        f"{prefix}controller": [laws.step_function(rig, f"{prefix}controller_step", front)],
         f"{prefix}init": [static_reading_function(rig, f"{prefix}init_reading")],
     }
+
+
+def config_hash(rig: Rig) -> str:
+    """sha256 of the tables the generated C depends on besides the model file's text: a rig
+    changed in code (`Rig.with_estimator`, `sim.loop.c_rig`) generates other sources; the
+    plant's own overrides (`Rig.with_damping`) do not (the C is generated from the model)."""
+    f = rig.file
+    text = repr((f.estimator, f.controller, f.valves, f.sensors, f.firmware))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _literal(v: float, real: str) -> str:
@@ -125,6 +150,7 @@ def _provenance(rig: Rig, real: str, gen_hash: str, P: str) -> list[str]:
             f'#define {P}MODEL_NAME {c_string(rig.file.rig.name or Path(rig.source).stem)}',
             f'#define {P}MODEL_SHA256 "{rig.sha256}"',
             f'#define {P}GENERATOR_SHA256 "{gen_hash}"',
+            f'#define {P}CONFIG_SHA256 "{config_hash(rig)}"',
             f'#define {P}CASADI_VERSION "{ca.__version__}"',
             f'#define {P}PNEUGEN_VERSION "{__version__}"', ""]
 
@@ -137,9 +163,27 @@ def _estimator_defines(est: WindowedEstimator, P: str) -> list[str]:
              f"#define {P}EST_CHAIN_SIZE {len(lay.chain_fields)}",
              f"#define {P}EST_GLOB_SIZE {len(lay.global_fields)}"]
     lines += [f"#define {P}EST_{fld.upper()}_INDEX {lay.chain_fields.index(fld)}"
-              for fld in ("w", "wf", "wq")]
+              for fld in ("active", "w", "wf", "wq")]
     return lines + ["/* chain fields: " + ", ".join(lay.chain_fields) + " */",
                     "/* global fields: " + ", ".join(lay.global_fields) + " */", ""]
+
+
+def _front_defines(rig: Rig, front: BoardFront | None, P: str) -> list[str]:
+    lines = ["/* the board front end ([estimator] source): 1 = the base-motion observer on the",
+             "   LVDT and the spring pressure, the estimator on its y_hat, re-armed at valve",
+             "   moves (control/board.py); 0 = the estimator on the measured channel */",
+             f"#define {P}FRONT_OBSERVER {0 if front is None else 1}"]
+    if front is None:
+        return lines + [""]
+    parts = front.initial_parts()
+    return lines + [
+        f"#define {P}FRONT_OBS_SIZE {len(parts['obs'])}",
+        f"#define {P}FRONT_EXTRA_SIZE {len(parts['extra'])}",
+        f"#define {P}FRONT_TRACK_SIZE {len(parts['track'])}",
+        f"#define {P}FRONT_UPDATE_SIZE {front.update_size}",
+        f"#define {P}FRONT_DELAY {front.delay} /* samples: a valve command acts this late */",
+        f"#define {P}LAW_SHARED {1 if laws.shares_observer(rig, front) else 0}",
+        f"#define {P}EST_STUCK_SAMPLES {front.cfg.stuck_samples}", ""]
 
 
 def _controller_defines(rig: Rig, P: str) -> list[str]:
@@ -181,7 +225,8 @@ def _sensor_firmware_defines(rig: Rig, real: str, P: str) -> list[str]:
             f"#define {P}P_GAUGE_NOMINAL {_literal(rig.static_gauge_pressure, real)}", ""]
 
 
-def _initial_arrays(rig: Rig, est: WindowedEstimator, real: str, prefix: str) -> list[str]:
+def _initial_arrays(rig: Rig, est: WindowedEstimator, real: str, prefix: str,
+                    front: BoardFront | None) -> list[str]:
     P = prefix.upper()
     lay = est.layout
     chains, glob = lay.split(est.initial_state())
@@ -195,16 +240,27 @@ def _initial_arrays(rig: Rig, est: WindowedEstimator, real: str, prefix: str) ->
             f"static const unsigned {prefix}config_valves[{P}N_CONFIGS] = {{"
             + ", ".join(f"{v}u" for v in ctl_valves) + "};",
             _array(f"{prefix}mod2_nominal", ctl.coefficient_vector(), real, f"[{P}MOD2_SIZE]"),
-            ""]
+            *_front_arrays(front, real, prefix), ""]
+
+
+def _front_arrays(front: BoardFront | None, real: str, prefix: str) -> list[str]:
+    if front is None:
+        return []
+    P = prefix.upper()
+    parts = front.initial_parts()
+    return [_array(f"{prefix}front_{k}_init", parts[k], real, f"[{P}FRONT_{k.upper()}_SIZE]")
+            for k in ("obs", "extra", "track")]
 
 
 def model_header(rig: Rig, real: str, gen_hash: str, prefix: str = "pneugen_") -> str:
     """pneugen_model.h: provenance, then what the C API and the firmware read."""
     est = WindowedEstimator(rig.estimator)
+    front = front_of(rig)
     P = prefix.upper()
     lines = (_provenance(rig, real, gen_hash, P) + _estimator_defines(est, P)
-             + _controller_defines(rig, P) + _sensor_firmware_defines(rig, real, P)
-             + _initial_arrays(rig, est, real, prefix) + [f"#endif /* {P}MODEL_H */", ""])
+             + _front_defines(rig, front, P) + _controller_defines(rig, P)
+             + _sensor_firmware_defines(rig, real, P)
+             + _initial_arrays(rig, est, real, prefix, front) + [f"#endif /* {P}MODEL_H */", ""])
     return "\n".join(lines)
 
 
@@ -366,25 +422,26 @@ def generate(rig: Rig, out_dir: Path = DEFAULT_OUT, cfg: CodegenConfig | None = 
     return {"files": [str(out_dir / f.name) for f in files], "seconds": time.perf_counter() - t0}
 
 
-def _header_hashes(gen_dir: Path) -> tuple[str | None, str | None]:
-    """(model sha256, generator sha256) that gen_dir/pneugen_model.h was generated from."""
+def _header_hashes(gen_dir: Path) -> tuple[str | None, ...]:
+    """(model sha256, generator sha256, configuration sha256) that gen_dir/pneugen_model.h was
+    generated from."""
     try:
         text = (Path(gen_dir) / "pneugen_model.h").read_text()
     except OSError:
-        return None, None
-    m = re.search(r'MODEL_SHA256 "(\w+)"', text)
-    g = re.search(r'GENERATOR_SHA256 "(\w+)"', text)
-    return (m.group(1) if m else None), (g.group(1) if g else None)
+        return None, None, None
+    found = [re.search(rf'\b{k}_SHA256 "(\w+)"', text) for k in ("MODEL", "GENERATOR", "CONFIG")]
+    return tuple(m.group(1) if m else None for m in found)
 
 
 def model_sources(rig: Rig) -> Path:
-    """The float sources of this model: generated/ when its header carries the model's and the
-    generator's sha256, else generated once into build/gen/<model sha>-<generator sha>/."""
-    gh = generator_hash()
-    if _header_hashes(DEFAULT_OUT) == (rig.sha256, gh):
+    """The float sources of this model: generated/ when its header carries the model's, the
+    generator's and the configuration's sha256, else generated once into
+    build/gen/<model sha>-<generator sha>-<configuration sha>/."""
+    want = (rig.sha256, generator_hash(), config_hash(rig))
+    if _header_hashes(DEFAULT_OUT) == want:
         return DEFAULT_OUT
-    out = BUILD / "gen" / f"{rig.sha256[:16]}-{gh[:8]}"
-    if _header_hashes(out) != (rig.sha256, gh):
+    out = BUILD / "gen" / f"{want[0][:16]}-{want[1][:8]}-{want[2][:8]}"
+    if _header_hashes(out) != want:
         generate(rig, out)
     return out
 

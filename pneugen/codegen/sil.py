@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.laws import layout
+from ..errors import PneugenError
 from ..identify.mass import startup_counts
 from ..model.rigfile import Rig
 from ..sim.harness import Harness, exogenous
@@ -39,16 +40,20 @@ def _out_type(real: str) -> type:
     return type(f"Out_{real}", (C.Structure,), {"_fields_": [
         ("f_hat", r), ("quality", r), ("valid", C.c_int), ("pipe", C.c_int),
         ("valves", C.c_uint), ("healthy", C.c_int), ("initialised", C.c_int),
-        ("sample_good", C.c_int)]})
+        ("sample_good", C.c_int), ("y", r)]})
 
 
 class CController:
-    """One loaded SIL library (its static state is the controller's: one instance at a time)."""
+    """One loaded SIL library (its static state is the controller's: one instance at a time).
+    rig: the plant the loop runs (and its start-up reading); design: the model the C is
+    generated from (default `rig`; e.g. `sim.loop.c_rig` of the model file, when `rig` is
+    that model with another damping)."""
 
-    def __init__(self, rig: Rig, real: str = "float", lib=None):
+    def __init__(self, rig: Rig, real: str = "float", lib=None, design: Rig | None = None):
         self.rig = rig
+        self.design = design or rig
         self.real = real
-        self.path = lib or sil_library(rig, real)
+        self.path = lib or sil_library(self.design, real)
         self.lib = C.CDLL(str(self.path))
         L = self.lib
         L.pneugen_reset.restype = None
@@ -98,6 +103,30 @@ class CController:
         self.lib.pneugen_sil_run(n, y, f, q, v, p)
         return CRun(f, q, v.astype(bool), p, time.perf_counter() - t0)
 
+    @property
+    def has_front(self) -> bool:
+        """The library runs the board front end ([estimator] source = "observer")."""
+        return hasattr(self.lib, "pneugen_sil_front")
+
+    def replay(self, x_meas, p_meas, config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(y_hat, f_hat, valid): the board front end alone over a recording (LVDT m, spring
+        gauge pressure Pa, the configuration acting from each sample on), from the front's
+        current state (`start()` first: the start-up reading is its reference), as
+        `control.board.BoardFront.replay` with delay 0."""
+        if not self.has_front:
+            raise PneugenError(f"{self.path}: built without the board front end ([estimator] "
+                               f"source = 'direct')")
+        x = np.ascontiguousarray(x_meas, float)
+        p = np.ascontiguousarray(p_meas, float)
+        c = np.ascontiguousarray(config, np.int32)
+        n = len(x)
+        y, f, v = np.empty(n), np.empty(n), np.empty(n, np.int32)
+        L = self.lib
+        L.pneugen_sil_front.argtypes = [C.c_int, _D, _D, _I, _D, _D, _I]
+        if L.pneugen_sil_front(n, x, p, c, y, f, v):
+            raise PneugenError(f"replay: a configuration outside 0..{len(layout(self.design)[1]) - 1}")
+        return y, f, v.astype(bool)
+
     def step(self, counts) -> tuple[int, float, bool, bool]:
         """The controller interface: one sample of ADC counts -> (valve mask, f_hat, valid,
         healthy) through `pneugen_step_counts`."""
@@ -117,7 +146,7 @@ class CController:
         returns a `sim.loop.LoopResult`."""
         rig = self.rig
         hs = hs or loop_harness(rig, measured)
-        _, valves, safe = layout(rig)
+        _, valves, safe = layout(self.design)
         hl = C.CDLL(str(harness_library(hs)))
         fn = [C.cast(getattr(hl, f"pneugen_harness_{k}"), C.c_void_p) for k in ("sense", "advance")]
         exo = np.ascontiguousarray(exogenous(ex).T)

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..config.estimator import EstimatorConfig
-from ..estimators.excitation import MoveAwareEstimator
+from ..estimators.excitation import EXTRA, MoveAwareEstimator
 from ..estimators.windowed import CasadiOps
 from ..model.rigfile import Rig
 from .observer import BaseMotionObserver
@@ -55,13 +55,17 @@ class BoardFront:
     def _sense(self, S, lvdt, p_meas, ref):
         """(context, [f_hat, valid, quality(, phi2), y_hat])."""
         ne, no = self._ne, self._no
-        obs = S[ne:ne + no]
-        upd, y_hat, _ = self.observer.update(obs, lvdt, p_meas, ca.DM(list(ref)))
-        # a move is a change of the configuration the observer last propagated with
-        floor = _sel(obs[no - 1], list(self.observer.d.y_noise))
-        es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, obs[no - 1], CasadiOps,
-                                      floor)
+        upd, y_hat, last, floor = self._observe(S[ne:ne + no], lvdt, p_meas, ca.DM(list(ref)))
+        es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, last, CasadiOps, floor)
         return (upd, es_next), [*outs, y_hat]
+
+    def _observe(self, obs, lvdt, p_meas, ref):
+        """(update, y_hat, configuration, noise floor): the observer's measurement update; a
+        move, for the estimator, is a change of the configuration the observer last propagated
+        with, and its noise floor is that configuration's."""
+        upd, y_hat, _ = self.observer.update(obs, lvdt, p_meas, ref)
+        last = obs[self._no - 1]
+        return upd, y_hat, last, _sel(last, list(self.observer.d.y_noise))
 
     def shared(self, context):
         """The observer update, for a law that shares the observer."""
@@ -71,12 +75,18 @@ class BoardFront:
         """The next state, once the law has commanded `config` (SX)."""
         upd, es_next = context
         n = self._ne + self._no
-        cmd, prev, since = S[n], S[n + 1], S[n + 2]
+        track, acting = self._track([S[n], S[n + 1], S[n + 2]], config, self.delay)
+        return ca.vertcat(*es_next, self.observer.predict(upd, acting), *track)
+
+    @staticmethod
+    def _track(T, config, delay):
+        """([cmd, prev, since] next, the configuration acting over the next sample): a command
+        acts `delay` samples after it is issued."""
+        cmd, prev, since = T
         moved = config != cmd
         prev_n = ca.if_else(moved, cmd, prev)
         since_n = ca.if_else(moved, 0.0, ca.fmin(since + 1.0, BIG))
-        acting = ca.if_else(since_n >= self.delay, config, prev_n)
-        return ca.vertcat(*es_next, self.observer.predict(upd, acting), config, prev_n, since_n)
+        return [config, prev_n, since_n], ca.if_else(since_n >= delay, config, prev_n)
 
     def replay_function(self, ref) -> ca.Function:
         """One sample of a recording: (state, lvdt (m), p_s gauge (Pa), configuration acting
@@ -96,3 +106,126 @@ class BoardFront:
         _, outs = f(self.initial_state(), np.asarray(x_meas, float)[None, :],
                     np.asarray(p_meas, float)[None, :], np.asarray(config, float)[None, :])
         return np.array(outs)
+
+    # ------------------------------------------------------------------ code generation
+    # The C API (firmware/api/pneugen.c) composes, per sample: front_input (the observer's
+    # update, `MoveAwareEstimator.pre`, the windowed input piece), the windowed estimator's
+    # chain updates and evaluation (its own pieces), front_output (the windowed output piece,
+    # `MoveAwareEstimator.post`), the chains' re-arming while settling, the law, front_commit
+    # (the tracking of the acting configuration and the observer's prediction): the order of
+    # `_sense` and `commit`. The observer's update passes between them (and to a law that
+    # shares it) as one vector, `pack_update`.
+
+    def update_layout(self) -> list[tuple]:
+        """The shape of each part of the observer's update, as `pack_update` stores it:
+        ("s",) a scalar, ("sym", n) a symmetric n x n matrix (its upper triangle, row by row),
+        ("m", r, c) any other matrix (column by column)."""
+        if getattr(self, "_layout", None) is None:
+            X = ca.SX.sym("obs", self._no)
+            upd, _, _ = self.observer.update(X, ca.SX.sym("x"), ca.SX.sym("p"), ca.SX.sym("r", 2))
+            self._layout = [_shape(ca.SX(u)) for u in upd]
+        return self._layout
+
+    @property
+    def update_size(self) -> int:
+        return sum(_shape_size(s) for s in self.update_layout())
+
+    def pack_update(self, upd) -> ca.SX:
+        """The observer's update (`BaseMotionObserver.update`) as one column."""
+        out = []
+        for u, sh in zip(upd, self.update_layout()):
+            M = ca.SX(u)
+            if sh[0] == "s":
+                out.append(M)
+            elif sh[0] == "sym":
+                out += [M[i, j] for i in range(sh[1]) for j in range(i, sh[1])]
+            else:
+                out += [M[i, j] for j in range(sh[2]) for i in range(sh[1])]
+        return ca.vertcat(*out)
+
+    def unpack_update(self, v) -> tuple:
+        """The observer's update from its column (`pack_update`)."""
+        parts, k = [], 0
+        for sh in self.update_layout():
+            if sh[0] == "s":
+                parts.append(v[k])
+                k += 1
+                continue
+            r, c = (sh[1], sh[1]) if sh[0] == "sym" else sh[1:]
+            M = ca.SX(r, c)
+            for i, j in (_tri(r) if sh[0] == "sym" else [(i, j) for j in range(c)
+                                                         for i in range(r)]):
+                M[i, j] = v[k]
+                if sh[0] == "sym":
+                    M[j, i] = v[k]
+                k += 1
+            parts.append(M)
+        return tuple(parts)
+
+    def piece_functions(self, prefix: str = "pneugen_") -> dict[str, ca.Function]:
+        """front_input, front_output and front_commit as SX Functions (vectors in the field
+        order of the windowed estimator's layout, then EXTRA): what code generation emits next
+        to the windowed estimator's pieces."""
+        west = self.est.est
+        lay = west.layout
+        G, E, K = len(lay.global_fields), len(EXTRA), lay.K
+        obs, ref = ca.SX.sym("obs", self._no), ca.SX.sym("ref", 2)
+        xm, pm = ca.SX.sym("x_meas"), ca.SX.sym("p_meas")
+        gl, ex = ca.SX.sym("glob", G), ca.SX.sym("extra", E)
+        gd = dict(zip(lay.global_fields, [gl[i] for i in range(G)]))
+        exl = [ex[i] for i in range(E)]
+
+        def vec_g(d):
+            return ca.vertcat(*[d[f] for f in lay.global_fields])
+
+        upd, y_hat, last, floor = self._observe(obs, xm, pm, ref)
+        g1, ex1, settling = self.est.pre(gd, exl, last, CasadiOps, floor)
+        g2, yv, good = west.input_piece(g1, y_hat, CasadiOps)
+        out = {"front_input": ca.Function(
+            f"{prefix}front_input", [obs, xm, pm, ref, gl, ex],
+            [self.pack_update(upd), vec_g(g2), ca.vertcat(*ex1), yv, good, settling, y_hat],
+            ["obs", "x_meas", "p_meas", "ref", "glob", "extra"],
+            ["update", "glob_next", "extra_next", "yv", "good", "settling", "y_hat"])}
+        ws, wfs, wqs = (ca.SX.sym(n, K) for n in ("w", "wf", "wq"))
+        w0, f0, L0 = ca.SX.sym("w0"), ca.SX.sym("f0"), ca.SX.sym("L0")
+        g3, outs = west.output_piece([ws[k] for k in range(K)], [wfs[k] for k in range(K)],
+                                     [wqs[k] for k in range(K)], w0, f0, L0, gd, CasadiOps)
+        g4, ex4, outs = self.est.post(g3, exl, outs, CasadiOps)
+        out["front_output"] = ca.Function(
+            f"{prefix}front_output", [ws, wfs, wqs, w0, f0, L0, gl, ex],
+            [vec_g(g4), ca.vertcat(*ex4), *outs],
+            ["w", "wf", "wq", "w0", "f0", "L0", "glob", "extra"],
+            ["glob_next", "extra_next", *west.output_names])
+        u, T = ca.SX.sym("update", self.update_size), ca.SX.sym("track", 3)
+        c, delay = ca.SX.sym("config"), ca.SX.sym("delay")
+        track, acting = self._track([T[0], T[1], T[2]], c, delay)
+        out["front_commit"] = ca.Function(
+            f"{prefix}front_commit", [u, T, c, delay],
+            [self.observer.predict(self.unpack_update(u), acting), ca.vertcat(*track)],
+            ["update", "track", "config", "delay"], ["obs_next", "track_next"])
+        return out
+
+    def initial_parts(self) -> dict[str, list[float]]:
+        """The initial state's parts the C API owns besides the windowed estimator's: EXTRA
+        (the re-arming), the observer's state, the tracking [cmd, prev, since]."""
+        s = self.initial_state()
+        n = self.est.est.layout.size
+        return {"extra": s[n:self._ne], "obs": s[self._ne:self._ne + self._no],
+                "track": s[self._ne + self._no:]}
+
+
+def _shape(M: ca.SX) -> tuple:
+    if M.is_scalar():
+        return ("s",)
+    r, c = M.shape
+    if r == c and all(ca.is_equal(M[i, j], M[j, i], 1) for i in range(r) for j in range(i)):
+        return ("sym", r)
+    return ("m", r, c)
+
+
+def _shape_size(sh: tuple) -> int:
+    return 1 if sh[0] == "s" else (sh[1] * (sh[1] + 1) // 2 if sh[0] == "sym" else sh[1] * sh[2])
+
+
+def _tri(n: int) -> list[tuple[int, int]]:
+    return [(i, j) for i in range(n) for j in range(i, n)]

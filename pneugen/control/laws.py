@@ -66,12 +66,26 @@ def layout(rig: Rig, law: str | None = None) -> tuple[list[float], list[int], in
     return lw.initial_state(), [1 << k for k in range(len(rig.pipes))], lw.safe
 
 
-def step_function(rig: Rig, name: str) -> ca.Function:
-    """The law's step as the C is generated from it (paper law: mod2 an input)."""
+def step_function(rig: Rig, name: str, front=None) -> ca.Function:
+    """The law's step as the C is generated from it (paper law: mod2 an input). front: the
+    board's front end (`control.board.BoardFront`) when the C runs it; a transient law with
+    `shared_observer` then takes its packed observer update as one more input, "update"."""
     lw = law_of(rig)
-    if isinstance(lw, TransientLaw):
+    if not isinstance(lw, TransientLaw):
+        return lw.step_function(name, runtime_coefficients=True)
+    if front is None or not shares_observer(rig, front):
         return lw.step_function(name)
-    return lw.step_function(name, runtime_coefficients=True)
+    f = lw.step_function(name)  # the same inputs, and the update
+    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    u = ca.SX.sym("update", front.update_size)
+    outs = ca.cse(list(lw.step(*ins, shared=front.unpack_update(u))))
+    return ca.Function(name, [*ins, u], outs, [*f.name_in(), "update"], f.name_out())
+
+
+def shares_observer(rig: Rig, front) -> bool:
+    """The transient law uses the board front end's observer (its state and innovation)."""
+    return (front is not None and rig.file.controller.law == "transient"
+            and rig.file.controller.shared_observer)
 
 
 def loop_law(rig: Rig, sample_rate: float, law: str | None = None,

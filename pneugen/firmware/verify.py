@@ -20,12 +20,14 @@ from ..config.timing import samples
 from ..identify.mass import startup_rig
 from ..model.rigfile import Rig
 from ..sim.excitation import build_excitation
-from ..sim.loop import c_equivalent, run_closed
+from ..sim.loop import c_rig, run_closed
 from ..sim.scenario import load_scenario
+from .build import pil_image
 from .pil import run_pil
 
 
 def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = None) -> dict:
+    """elf: the PIL image of the model file (used where the scenario measures the response)."""
     sc = load_scenario(scenario)
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     if seconds is not None:
@@ -33,13 +35,15 @@ def verify_chain(rig: Rig, scenario: Path, elf: Path, seconds: float | None = No
         ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
                                  f_true=ex.f_true[:n])
     meas = sc.file.loop.measured
-    # the Python reference of what the generated C runs: the estimator on the measured channel
-    # (the base-motion observer of `control.board` is not generated to C yet)
-    r0 = c_equivalent(rig)
-    py = run_closed(r0, ex, meas, False, startup_rig(r0), design_rig=r0)
-    sil = CController(rig, "float").loop(ex, meas)
-    sil_d = CController(rig, "double").loop(ex, meas)
-    pil = run_pil(rig, ex, meas, elf)
+    # the generated C of the model file runs what the Python loop runs: on the board's
+    # configuration the front end of [estimator] source (with "observer": the base-motion
+    # observer, `control.board`); a scenario that measures the excitation estimates from that
+    # channel, in Python and in the C and the image built for it (`sim.loop.c_rig`)
+    cr = c_rig(rig, meas)
+    py = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
+    sil = CController(cr, "float").loop(ex, meas)
+    sil_d = CController(cr, "double").loop(ex, meas)
+    pil = run_pil(cr, ex, meas, elf if cr is rig else pil_image(cr))
     p = pil.result
     diff_ps = np.flatnonzero(p.pipe != sil.pipe)
     diff_dy = np.flatnonzero(sil_d.pipe != py.pipe)

@@ -159,11 +159,15 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
     return f, ne + nc
 
 
-def c_equivalent(rig: Rig) -> Rig:
-    """The rig as the generated C runs it: the estimator on the measured channel ([estimator]
-    source = "direct"); the board's front end (`control.board`) is not generated to C yet."""
-    est = dataclasses.replace(rig.file.estimator, source="direct")
-    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, estimator=est))
+def c_rig(rig: Rig, measured: str) -> Rig:
+    """The model the generated C is built from to run this loop as the Python loop does
+    (`python_controller`): the model file's where the loop measures the response (the board;
+    with [estimator] source = "observer" the C runs the board front end, `control.board`);
+    where it measures the excitation (a rig with an actuator LVDT) the Python estimator reads
+    that channel directly (`board_front` is None), and so does the C: source = "direct"."""
+    if measured == "response" or rig.file.estimator.source == "direct":
+        return rig
+    return rig.with_estimator(source="direct")
 
 
 def board_front(design_rig: Rig, law: LoopLaw, measured: str | None) -> BoardFront | None:

@@ -24,6 +24,24 @@ int pneugen_sil_run(int n, const double *y, double *f_hat, double *quality, int 
   return 0;
 }
 
+#if PNEUGEN_FRONT_OBSERVER
+/* the board front end alone over a recording: LVDT (m), spring gauge pressure (Pa), the
+ * configuration acting from each sample on -> y_hat, f_hat, valid (returns 1 on a configuration
+ * out of range) */
+int pneugen_sil_front(int n, const double *x, const double *p, const int *config, double *y_hat,
+                      double *f_hat, int *valid) {
+  int k;
+  pneugen_out_t o;
+  for (k = 0; k < n; ++k) {
+    if (pneugen_front_step((casadi_real)x[k], (casadi_real)p[k], config[k], &o)) return 1;
+    y_hat[k] = (double)o.y;
+    f_hat[k] = (double)o.f_hat;
+    valid[k] = o.valid;
+  }
+  return 0;
+}
+#endif
+
 int pneugen_sil_init(double p_gauge, double z, double *mass, double *f_tr) {
   pneugen_init_t info;
   int rc = pneugen_init((casadi_real)p_gauge, (casadi_real)z, &info);
