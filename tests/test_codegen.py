@@ -14,7 +14,7 @@ from pneugen.codegen.build import GENERATED_C, m4_objects
 from pneugen.toolchain import M4_FLAGS, WARN, tool
 from pneugen.codegen.floatclean import _float_literal, float_clean, float_clean_problems
 from pneugen.codegen.sil import CController
-from pneugen.errors import ModelFileError
+from pneugen.errors import ModelFileError, PneugenError
 from pneugen.estimators.windowed import WindowedEstimator
 from pneugen.model.rigfile import parse_rig
 
@@ -131,7 +131,23 @@ def test_interrupted_generation_leaves_the_old_folder(tmp_path, rig, monkeypatch
 # ------------------------------------------------------------------ SIL through ctypes
 @pytest.fixture(scope="module")
 def libs(rig):
-    return {real: CController(rig, real) for real in ("double", "float")}
+    """The estimator on the measured channel ([estimator] source = "direct"): what `run(y)`
+    (a signal in, the windowed estimator's output) tests, and the C of a `*_base` scenario."""
+    d = rig.with_estimator(source="direct")
+    return {real: CController(d, real) for real in ("double", "float")}
+
+
+@pytest.fixture(scope="module")
+def board_libs(rig):
+    """The model file's C (source = "observer"): the board front end."""
+    libs = {real: CController(rig, real) for real in ("double", "float")}
+    assert all(c.has_front for c in libs.values())
+    return libs
+
+
+def _loop_libs(measured, libs, board_libs):
+    """The C of a loop that measures `measured` (`sim.loop.c_rig`)."""
+    return board_libs if measured == "response" else libs
 
 
 def _signals():
@@ -200,25 +216,29 @@ def test_init_refuses_implausible_readings(rig, libs):
 
 
 @pytest.mark.parametrize("name", ["fig8_base", "fig9_base", "fig8", "fig9"])
-def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
+def test_closed_loop_in_c_reproduces_simulate(rig, libs, board_libs, name):
+    """The C loop (generated harness + pneugen_step_counts) against the Python loop
+    (`sim.loop.run_closed`: `python_controller`, the controller of `PythonCounts`). On the board's
+    configuration (fig8, fig9: measured = response, [estimator] source = "observer") the C runs
+    the board front end: the double build is the Python reference at every sample."""
     from pneugen.sim.excitation import build_excitation
-    from pneugen.sim.loop import c_equivalent, run_closed
+    from pneugen.sim.loop import run_closed
     from pneugen.sim.scenario import load_scenario
 
     sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
     ex = build_excitation(sc, rig, rig.estimator.sample_rate)
     from pneugen.identify.mass import startup_rig
 
+    meas = sc.file.loop.measured
     # the C starts up from the quantised static reading (as the firmware does): so does Python
-    # the generated C reads the measured channel directly (no base-motion observer yet)
-    r0 = c_equivalent(rig)
-    py = run_closed(r0, ex, sc.file.loop.measured, False, startup_rig(r0), design_rig=r0)
+    py = run_closed(rig, ex, meas, False, startup_rig(rig), design_rig=rig)
     dt = 1.0 / rig.estimator.sample_rate
+    lib = _loop_libs(meas, libs, board_libs)
     # float on the LVDT channel: the transient law's float decisions diverge from the double
-    # ones (measured before and after issue 11: fig8_lvdt rms -1.9 %, peak -14 %; fig9_lvdt
-    # rms -1.6 %, 63 % of samples the same pipe): only the double build is compared there
-    for real in ("double",) if sc.file.loop.measured == "response" else ("double", "float"):
-        c = libs[real].loop(ex, sc.file.loop.measured)
+    # ones after a near-tie (fig9, front end in C: from 46 s, 409 against 413 moves, rms 1.05
+    # against 0.99 mm): only the double build is compared there
+    for real in ("double",) if meas == "response" else ("double", "float"):
+        c = lib[real].loop(ex, meas)
         ts_py, ts_c = py.switch_times(), c.switch_times()
         sel = py.t >= 1.0
         r_py = np.sqrt(np.mean(py.x[sel] ** 2))
@@ -230,6 +250,8 @@ def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
             assert ts_c == ts_py
             np.testing.assert_array_equal(c.pipe, py.pipe)
             np.testing.assert_array_equal(c.healthy, py.healthy)
+            np.testing.assert_array_equal(c.valid, py.valid)
+            np.testing.assert_allclose(c.f_hat, py.f_hat, rtol=1e-12, atol=0)
             np.testing.assert_allclose(c.x, py.x, rtol=0, atol=1e-12)
         else:
             # float: the same closed loop; a near-tie in the valve law may flip one decision
@@ -238,8 +260,81 @@ def test_closed_loop_in_c_reproduces_simulate(rig, libs, name):
             assert ts_c[:1] == ts_py[:1] or abs(ts_c[0] - ts_py[0]) <= dt + 1e-9
 
 
+def _short(ex, n):
+    import dataclasses
+
+    return dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
+                               f_true=ex.f_true[:n])
+
+
+def test_c_front_end_replays_a_recording_as_board_front(rig, board_libs):
+    """The C front end alone (`pneugen_front_step`) over what the board records (the LVDT, the
+    spring pressure, the acting valves; Fig. 8 across its 2 -> 4.5 Hz step) against
+    `BoardFront.replay`: y_hat and the estimate, double to rounding, float to float's error."""
+    from pneugen.control.board import BoardFront
+    from pneugen.control.laws import loop_law
+    from pneugen.sim.excitation import build_excitation
+    from pneugen.sim.loop import controller_reference, run_closed
+    from pneugen.sim.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
+    n = 16000
+    ex = _short(build_excitation(sc, rig, rig.estimator.sample_rate), n)
+    r = run_closed(rig, ex, "response", False)
+    x_meas = r.x + ex.noise[:len(r.x)]
+    p_meas = r.pressures[:, 0] - rig.file.rig.atmospheric_pressure
+    law = loop_law(rig, rig.estimator.sample_rate)
+    assert r.pipe[0] == law.safe and len(r.switch_times()) > 2  # moves to re-arm at
+    front = BoardFront(rig, law.restrictions, law.safe, rig.estimator, 0)
+    o = front.replay(x_meas, p_meas, controller_reference(rig), r.pipe)
+    y_ref, f_ref, v_ref = o[-1], o[0], o[1] > 0.5
+    scale = np.sqrt(np.mean(y_ref ** 2))
+    for real, lib in board_libs.items():
+        lib.start()  # the start-up reading: the front's reference
+        y, f, v = lib.replay(x_meas, p_meas, r.pipe)
+        err = np.abs(y - y_ref) / scale
+        print(f"{real}: y_hat max error {err.max():.2e} of its rms, f_hat max relative error "
+              f"{np.max(np.abs(f - f_ref)[v & v_ref] / f_ref[v & v_ref]):.2e}")
+        if real == "double":
+            assert err.max() <= 1e-12
+            np.testing.assert_allclose(f, f_ref, rtol=1e-12, atol=0)
+            np.testing.assert_array_equal(v, v_ref)
+        else:
+            assert err.max() <= 1e-4
+            both = v & v_ref
+            rel = np.abs(f - f_ref)[both] / f_ref[both]
+            assert np.percentile(rel, 99) <= FLOAT_REL and rel.max() <= FLOAT_REL_MAX
+            assert np.mean(v != v_ref) < 1e-3
+    with pytest.raises(PneugenError, match="configuration"):
+        board_libs["double"].replay(x_meas[:3], p_meas[:3], [0, 7, 0])
+
+
+def test_law_sharing_the_front_end_observer_in_c_equals_python(tmp_path, model_text):
+    """[controller] shared_observer = true: the transient law reads the front end's observer
+    update (one more input of the generated step); double C = Python at every sample."""
+    from pneugen.identify.mass import startup_rig
+    from pneugen.sim.excitation import build_excitation
+    from pneugen.sim.loop import run_closed
+    from pneugen.sim.scenario import load_scenario
+
+    text = model_text.replace("[controller]\n", "[controller]\nshared_observer = true\n", 1)
+    p = tmp_path / "shared.toml"
+    p.write_text(text)
+    rig = parse_rig(text, str(p), text.encode())
+    lib = CController(rig, "double")
+    assert "#define PNEUGEN_LAW_SHARED 1" in (G.model_sources(rig) / "pneugen_model.h").read_text()
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig8.toml")
+    ex = _short(build_excitation(sc, rig, rig.estimator.sample_rate), 14000)
+    py = run_closed(rig, ex, "response", False, startup_rig(rig), design_rig=rig)
+    c = lib.loop(ex, "response")
+    assert py.switch_times() and c.switch_times() == py.switch_times()
+    np.testing.assert_array_equal(c.pipe, py.pipe)
+    np.testing.assert_array_equal(c.healthy, py.healthy)
+    np.testing.assert_allclose(c.f_hat, py.f_hat, rtol=1e-12, atol=0)
+
+
 @pytest.mark.parametrize("name", ["fig8_base", "fig9"])
-def test_thin_c_driver_equals_the_generic_driver(rig, libs, name):
+def test_thin_c_driver_equals_the_generic_driver(rig, libs, board_libs, name):
     """The C fast path (generated harness + pneugen_step_counts in sil_driver.c) == the generic
     driver (sim.harness.run_loop) with the same library as the controller, every sample."""
     import dataclasses
@@ -257,10 +352,11 @@ def test_thin_c_driver_equals_the_generic_driver(rig, libs, name):
                              f_true=ex.f_true[:n])
     _, valves, safe = layout(rig)
     meas = sc.file.loop.measured
+    lib = _loop_libs(meas, libs, board_libs)
     for real in ("double", "float"):
-        fast = libs[real].loop(ex, meas)
-        libs[real].start()
-        rec = run_loop(loop_harness(rig, meas), libs[real], ex, valves[safe])
+        fast = lib[real].loop(ex, meas)
+        lib[real].start()
+        rec = run_loop(loop_harness(rig, meas), lib[real], ex, valves[safe])
         slow = loop_result(rig, ex, rec, "generic", valves, safe, 0.0)
         np.testing.assert_array_equal(slow.pipe, fast.pipe)
         np.testing.assert_array_equal(slow.x, fast.x)
@@ -271,14 +367,15 @@ def test_thin_c_driver_equals_the_generic_driver(rig, libs, name):
 def test_chirp_estimator_generates_and_matches(tmp_path, model_text):
     rig = parse_rig(model_text.replace('kind = "harmonic"', 'kind = "chirp"'), "chirp.toml")
     gen = tmp_path / "gen"
-    G.generate(rig, gen)
-    lib = CController(rig, "double")
+    G.generate(rig, gen)  # the chirp estimator behind the board front end: generated, compiled
+    assert "#define PNEUGEN_FRONT_OBSERVER 1" in (gen / "pneugen_model.h").read_text()
+    objs = m4_objects(gen, tmp_path / "o")
+    assert "pneugen_estimator" in objs
+    lib = CController(rig.with_estimator(source="direct"), "double")
     y = SG.chirp(1.5e-3, 1.0, 5.0, 30.0, 1000.0, 0.3).with_noise(NOISE, 4).y
     ref = WindowedEstimator(rig.estimator).run_compiled(y)
     c = lib.run(y)
     assert np.max(np.abs(c.f_hat - ref.f_hat) / np.maximum(ref.f_hat, 1)) <= 1e-12
-    objs = m4_objects(gen, tmp_path / "o")
-    assert "pneugen_estimator" in objs
 
 
 def test_simulate_c_runs_the_given_models_code(tmp_path, model_text):

@@ -238,7 +238,7 @@ def _key(where: str, key: str) -> str:
     return f"{where}.{key}"
 
 
-def replace_checked(obj: Any, where: str, source: str = "", **changes: Any) -> Any:
+def replace_checked(obj: Any, where: str, source: str = "", /, **changes: Any) -> Any:
     """A copy of the table `obj` with `changes`, each checked as if it had been read from the
     file `source` at `where` (e.g. "[controller]"): an unknown key, a wrong type or a broken
     rule raises the same one-line ModelFileError as loading would."""
