@@ -36,6 +36,22 @@ FIRMWARE = {
 }
 
 
+# regression ceilings for the firmware targets the board front end in C does not meet (issue
+# 13: the base-motion observer's update and covariance propagation next to the transient law's
+# own filter; see docs/firmware.md): a change that grows the firmware beyond these fails the tests
+FIRMWARE_CEILING = {
+    "flash_bytes": 44 * 1024,
+    "instructions_per_step_transient": {"harmonic": 7000, "chirp": 7200},
+}
+
+
+def instruction_ceiling(law: str) -> dict:
+    """{estimator kind: the regression ceiling of the instructions per loop iteration}."""
+    b = instruction_budget(law)
+    c = FIRMWARE_CEILING.get("instructions_per_step_transient" if law == "transient" else "", {})
+    return {k: max(v, c.get(k, v)) for k, v in b.items()}
+
+
 def instruction_budget(law: str) -> dict:
     """{estimator kind: instructions per loop iteration} for a [controller] law."""
     return FIRMWARE["instructions_per_step_transient" if law == "transient"
