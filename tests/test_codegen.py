@@ -128,6 +128,19 @@ def test_interrupted_generation_leaves_the_old_folder(tmp_path, rig, monkeypatch
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".gen")]
 
 
+def test_model_sources_follow_the_configuration(rig):
+    """generated/ serves the model file (and a plant override of it, e.g. its damping); a
+    rig whose controller side changed in code gets its own sources, generated once."""
+    assert G.model_sources(rig) == GEN
+    assert G.model_sources(rig.with_damping(50.0)) == GEN
+    d = rig.with_estimator(source="direct")
+    out = G.model_sources(d)
+    assert out != GEN and "#define PNEUGEN_FRONT_OBSERVER 0" in (out / "pneugen_model.h").read_text()
+    mtime = (out / "pneugen_model.h").stat().st_mtime_ns
+    assert G.model_sources(d) == out and (out / "pneugen_model.h").stat().st_mtime_ns == mtime
+    assert "#define PNEUGEN_FRONT_OBSERVER 1" in (GEN / "pneugen_model.h").read_text()
+
+
 # ------------------------------------------------------------------ SIL through ctypes
 @pytest.fixture(scope="module")
 def libs(rig):

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen.build import sil_library
-from ..codegen.sil import CController
+from ..codegen.sil import CController, signal_rig
 from ..model.formulas import formulas
 from ..model.rigfile import Rig
 from ..util import write_json, write_text
@@ -174,6 +174,7 @@ def _q(a, p):
 def run(rig: Rig, hours: float = 24.0, seed: int = 2026, out: Path | None = None,
         gen_dir: Path | None = None, progress=None, period: float = 3600.0) -> dict:
     fs = rig.estimator.sample_rate
+    rig = signal_rig(rig)  # the estimator on the signal (the board front end needs a pressure)
     lib = sil_library(rig, "float", gen_dir) if gen_dir is not None else None
     cf = CController(rig, "float", lib=lib)
     cd = CController(rig, "double")

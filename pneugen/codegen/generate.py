@@ -429,7 +429,7 @@ def _header_hashes(gen_dir: Path) -> tuple[str | None, ...]:
         text = (Path(gen_dir) / "pneugen_model.h").read_text()
     except OSError:
         return None, None, None
-    found = [re.search(rf'\b{k}_SHA256 "(\w+)"', text) for k in ("MODEL", "GENERATOR", "CONFIG")]
+    found = [re.search(rf'_{k}_SHA256 "(\w+)"', text) for k in ("MODEL", "GENERATOR", "CONFIG")]
     return tuple(m.group(1) if m else None for m in found)
 
 

@@ -43,6 +43,12 @@ def _out_type(real: str) -> type:
         ("sample_good", C.c_int), ("y", r)]})
 
 
+def signal_rig(rig: Rig) -> Rig:
+    """The model whose C estimates from the measured channel ([estimator] source = "direct"):
+    what `CController.run` over a signal needs."""
+    return rig if rig.estimator.source == "direct" else rig.with_estimator(source="direct")
+
+
 class CController:
     """One loaded SIL library (its static state is the controller's: one instance at a time).
     rig: the plant the loop runs (and its start-up reading); design: the model the C is
@@ -91,6 +97,9 @@ class CController:
         return rc, m.value, f.value
 
     def run(self, y: np.ndarray, reset: bool = True, init: bool = True) -> CRun:
+        """The estimator and the controller over a signal (the estimator's channel, no
+        pressure: NaN). With the board front end the estimator reads the observer's y_hat, which
+        a signal without pressure does not drive: build from `signal_rig(rig)` for this."""
         if reset:
             self.reset()
         if init:
