@@ -119,8 +119,10 @@ def test_step_image_is_clean_and_within_ceilings(harmonic_cost):
     assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= lim["code_bytes"]
     assert s["m4_ram_with_stack_bytes"] <= lim["ram_bytes"]
     names = {r["function"] for r in rep["functions"]}
-    assert names == {"pneugen_est_input", "pneugen_est_update", "pneugen_est_evaluate",
-                     "pneugen_est_output", "pneugen_controller_step", "pneugen_init_reading"}
+    # the model file's board front end: its input and output pieces contain the estimator's
+    assert names == {"pneugen_front_input", "pneugen_est_update", "pneugen_est_evaluate",
+                     "pneugen_front_output", "pneugen_front_commit", "pneugen_controller_step",
+                     "pneugen_init_reading"}
     for r in rep["functions"]:
         assert r["m4_bytes"] > 0 and r["host_bytes"] > 0 and r["ops"] > 0, r
     # the image holds exactly the step's functions: their code plus the API and newlib
@@ -134,16 +136,17 @@ def test_callgrind_counts_are_consistent(harmonic_cost):
     rows = {r["function"]: r["host_instructions_per_call"] for r in harmonic_cost["functions"]}
     if rows["pneugen_est_update"] is None:
         pytest.skip("valgrind is not installed")
-    pieces = (rows["pneugen_est_input"] + 4 * rows["pneugen_est_update"]
-              + rows["pneugen_est_evaluate"] + rows["pneugen_est_output"]
-              + rows["pneugen_controller_step"])
+    pieces = (rows["pneugen_front_input"] + 4 * rows["pneugen_est_update"]
+              + rows["pneugen_est_evaluate"] + rows["pneugen_front_output"]
+              + rows["pneugen_controller_step"] + rows["pneugen_front_commit"])
     step = harmonic_cost["step"]["host_instructions"]
     assert pieces < step < 2 * pieces  # the API around the pieces: arguments, loops
 
 
 def test_chirp_step_meets_its_budget(tmp_path):
-    # the code-size budgets of the code-generation issue are the paper law's
-    rig = load_rig(MODEL).with_estimator(kind="chirp").with_controller(law="paper")
+    # the code-size budgets of the code-generation issue are the paper law's, on the estimator
+    # (source = "direct"; the board front end's cost is in the firmware's ceilings)
+    rig = load_rig(MODEL).with_estimator(kind="chirp", source="direct").with_controller(law="paper")
     rep = cost_report(rig, None, timing=False, callgrind_samples=2000)
     s, b = rep["step"], CODEGEN["chirp"]
     assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= b["code_bytes"]
@@ -152,7 +155,7 @@ def test_chirp_step_meets_its_budget(tmp_path):
 
 
 def test_paper_law_harmonic_step_stays_within_its_ceilings():
-    rig = load_rig(MODEL).with_controller(law="paper")
+    rig = load_rig(MODEL).with_estimator(source="direct").with_controller(law="paper")
     rep = cost_report(rig, None, timing=False, callgrind_samples=1000)
     s, lim = rep["step"], CODEGEN_CEILING["harmonic"]
     assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= lim["code_bytes"]

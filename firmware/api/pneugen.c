@@ -13,17 +13,17 @@
 
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
 #define MAX4(a, b, c, d) MAX2(MAX2(a, b), MAX2(c, d))
+/* the largest work sizes of the functions the API calls: the estimator's input and output
+ * pieces, or the front end's that contain them */
 #if PNEUGEN_FRONT_OBSERVER
-#define FRONT_SZ(what) MAX2(MAX2(pneugen_front_input_SZ_##what, pneugen_front_output_SZ_##what), \
-                            pneugen_front_commit_SZ_##what)
+#define PIECES_SZ(what) MAX4(pneugen_front_input_SZ_##what, pneugen_front_output_SZ_##what, \
+                             pneugen_front_commit_SZ_##what, 0)
 #else
-#define FRONT_SZ(what) 0
+#define PIECES_SZ(what) MAX2(pneugen_est_input_SZ_##what, pneugen_est_output_SZ_##what)
 #endif
-/* the largest work sizes of the functions the API calls (the update reuses the evaluate's) */
-#define SZ(what) MAX2(MAX4(pneugen_est_input_SZ_##what, pneugen_est_evaluate_SZ_##what, \
-                           pneugen_est_output_SZ_##what, pneugen_controller_step_SZ_##what), \
-                      MAX4(pneugen_est_update_SZ_##what, pneugen_init_reading_SZ_##what, \
-                           FRONT_SZ(what), 0))
+#define SZ(what) MAX2(MAX4(pneugen_est_update_SZ_##what, pneugen_est_evaluate_SZ_##what, \
+                           pneugen_controller_step_SZ_##what, pneugen_init_reading_SZ_##what), \
+                      PIECES_SZ(what))
 
 /* state. The generated functions never write over their inputs, so every state vector has two
  * buffers and a selector: a piece reads the current one and writes the other, then the selector

@@ -2,9 +2,10 @@
 
 Emitted (one C file and header per group, prefix `pneugen_`):
     pneugen_estimator.c/.h   the four pieces of the windowed estimator's step (input, update,
-                             evaluate, output; `WindowedEstimator.piece_functions`) and, with
-                             [estimator] source = "observer", the board front end's three
-                             (front_input, front_output, front_commit:
+                             evaluate, output; `WindowedEstimator.piece_functions`); with
+                             [estimator] source = "observer" the update and evaluate, and the
+                             board front end's three, whose input and output contain the
+                             estimator's (front_input, front_output, front_commit:
                              `control.board.BoardFront.piece_functions`)
     pneugen_controller.c/.h  the switching controller's step, |X/Y|^2 coefficients as an input
     pneugen_init.c/.h        the start-up routine: static (p, z) reading -> M, omega_tr, f_tr,
@@ -105,9 +106,11 @@ def functions(rig: Rig, prefix: str = "pneugen_") -> dict[str, list[ca.Function]
     """The CasADi functions per output file stem."""
     est = WindowedEstimator(rig.estimator)
     front = front_of(rig)
-    pieces = list(est.piece_functions(prefix).values())
-    if front is not None:
-        pieces += list(front.piece_functions(prefix).values())
+    pieces = est.piece_functions(prefix)
+    if front is not None:  # its input and output pieces contain the estimator's
+        pieces = {"est_update": pieces["est_update"], "est_evaluate": pieces["est_evaluate"],
+                  **front.piece_functions(prefix)}
+    pieces = list(pieces.values())
     return {
         f"{prefix}estimator": pieces,
         f"{prefix}controller": [laws.step_function(rig, f"{prefix}controller_step", front)],

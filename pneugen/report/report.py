@@ -280,7 +280,7 @@ def _firmware(doc, rig: Rig, out: Path, log) -> dict:
                                                "instructions_per_step", "cpu_load_1khz_168mhz",
                                                "forbidden_symbols")}
         chain = []
-        for name in ("fig8_base", "fig9_base"):
+        for name in ("fig8", "fig9"):  # the board's configuration: the front end in C
             v = verify_chain(rig, SCENARIOS / f"{name}.toml", Path(fw["images"]["pil"]["elf"]))
             chain.append(v)
             doc.pre(format_chain(v))
