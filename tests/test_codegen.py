@@ -322,6 +322,32 @@ def test_c_front_end_replays_a_recording_as_board_front(rig, board_libs):
         board_libs["double"].replay(x_meas[:3], p_meas[:3], [0, 7, 0])
 
 
+@pytest.mark.parametrize("kind,law", [("harmonic", "paper"), ("chirp", "transient"),
+                                      ("chirp", "paper")])
+def test_board_front_end_in_c_for_the_other_kinds_and_laws(rig, kind, law, tmp_path):
+    """The front end behind the chirp estimator and the paper law too: double C = Python at
+    every sample, across valve moves (fig8 12 s; fig9 from 2 Hz, 12 s)."""
+    from pneugen.identify.mass import startup_rig
+    from pneugen.sim.excitation import build_excitation
+    from pneugen.sim.loop import run_closed
+    from pneugen.sim.scenario import load_scenario
+
+    r = rig.with_estimator(kind=kind).with_controller(law=law)
+    name = "fig8" if kind == "harmonic" else "fig9"
+    text = (ROOT / "models" / "scenarios" / f"{name}.toml").read_text()
+    text = text.replace("f_start = 0.5", "f_start = 2.0").replace("duration = 200.0",
+                                                                   "duration = 20.0")
+    (tmp_path / "s.toml").write_text(text)
+    sc = load_scenario(tmp_path / "s.toml")
+    ex = _short(build_excitation(sc, r, r.estimator.sample_rate), 12000)
+    py = run_closed(r, ex, "response", False, startup_rig(r), design_rig=r)
+    c = CController(r, "double").loop(ex, "response")
+    assert c.switch_times() and c.switch_times() == py.switch_times()
+    np.testing.assert_array_equal(c.pipe, py.pipe)
+    np.testing.assert_array_equal(c.valid, py.valid)
+    np.testing.assert_allclose(c.f_hat, py.f_hat, rtol=1e-12, atol=0)
+
+
 def test_law_sharing_the_front_end_observer_in_c_equals_python(tmp_path, model_text):
     """[controller] shared_observer = true: the transient law reads the front end's observer
     update (one more input of the generated step); double C = Python at every sample."""
