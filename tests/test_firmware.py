@@ -11,6 +11,7 @@ import pytest
 
 from pneugen.budgets import FIRMWARE, FIRMWARE_CEILING, instruction_budget, instruction_ceiling
 from pneugen.codegen.cost import FORBIDDEN
+from pneugen.codegen.generate import model_sources
 from pneugen.errors import ModelFileError, PneugenError
 from pneugen.firmware import flash as FL
 from pneugen.firmware.build import build_image, generated_hash
@@ -354,3 +355,17 @@ def test_flash_without_a_probe_says_so(images):
     assert_one_line_error(cp, "no stlink probe found", "passed every check")
     cp = run_cli("flash", "--elf", images["rig"].elf, "--tool", "pyocd")
     assert_one_line_error(cp, "pyocd")
+
+
+def test_board_hal_reads_the_actuator_lvdt_where_the_rig_has_one(images, tmp_path):
+    """[sensors] base_lvdt = true: the generated header says so and the board's HAL reads the
+    estimator's channel from PA2 (an oversampled ADC reading of its own, not the sprung mass's
+    last LVDT count: a second oversampling loop in the image, which inlines the HAL)."""
+    text = MODEL.read_text().replace("[sensors]\n", "[sensors]\nbase_lvdt = true\n", 1)
+    (tmp_path / "base.toml").write_text(text)
+    base = load_rig(tmp_path / "base.toml")
+    gen = model_sources(base)
+    assert "#define PNEUGEN_BASE_LVDT 1" in (gen / "pneugen_model.h").read_text()
+    assert "#define PNEUGEN_BASE_LVDT 0" in (GEN / "pneugen_model.h").read_text()
+    img = build_image(base, "rig", gen, tmp_path / "fw")
+    assert memory(img.elf)["sections"][".text"] > memory(images["rig"].elf)["sections"][".text"]

@@ -19,8 +19,9 @@ void hal_init(void);
 int hal_wait_sample(void);
 int32_t hal_read_lvdt(void);      /* LVDT ADC counts, 0 .. 2^PNEUGEN_LVDT_BITS - 1 */
 int32_t hal_read_pressure(void);  /* pressure ADC counts, 0 .. 2^PNEUGEN_PRESSURE_BITS - 1 */
-/* The estimator's channel, in LVDT counts. On the rig it is the LVDT (the last hal_read_lvdt);
- * in PIL the host may feed another channel (the base motion of the paper's Fig. 8 and 9). */
+/* The estimator's channel, in LVDT counts. On the rig it is the sprung mass's LVDT (the last
+ * hal_read_lvdt), or with [sensors] base_lvdt the actuator's LVDT on PA2 (the base motion); in
+ * PIL the host feeds the scenario's measured channel. */
 int32_t hal_read_measured(void);
 void hal_set_valves(uint32_t mask);
 /* A free-running counter for the iteration's length, and whether the iteration that started at

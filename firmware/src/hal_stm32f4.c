@@ -3,6 +3,7 @@
  * Wiring (README "Lab"):
  *   PA0  ADC1_IN0  LVDT conditioner output, 0..3.3 V over -range..+range ([sensors] lvdt_range)
  *   PA1  ADC1_IN1  pressure transducer output, 0..3.3 V over 0..pressure_range gauge
+ *   PA2  ADC1_IN2  optional ([sensors] base_lvdt): the actuator's LVDT (base motion), as PA0
  *   PB0  output    valve of pipe 0 (high = open), PB1 valve of pipe 1, ... (one pin per pipe)
  *   PA9  USART1_TX telemetry, 115200 8N1 (a boot line naming the model and generated hashes,
  *                  then a binary status frame every 100 samples); PA10 USART1_RX unused
@@ -69,6 +70,7 @@
 #define TIMER_HZ 84000000u
 #define LVDT_CH 0u
 #define PRESSURE_CH 1u
+#define BASE_LVDT_CH 2u /* PA2: the actuator's LVDT, where [sensors] base_lvdt = true */
 #define VALVE_MASK ((1u << PNEUGEN_N_PIPES) - 1u)
 #if PNEUGEN_N_PIPES > 8
 #error "the board drives at most 8 valves (PB0..PB7)"
@@ -136,8 +138,11 @@ void hal_init(void) {
   hal_set_valves(1u << PNEUGEN_SAFE_PIPE);
   for (k = 0; k < PNEUGEN_N_PIPES; ++k)
     GPIO_MODER(GPIOB) = (GPIO_MODER(GPIOB) & ~(3u << (2 * k))) | (1u << (2 * k));
-  /* PA0, PA1 analog; PA9 AF7 (USART1_TX) */
+  /* PA0, PA1 (and PA2 with a base LVDT) analog; PA9 AF7 (USART1_TX) */
   GPIO_MODER(GPIOA) |= (3u << 0) | (3u << 2);
+#if PNEUGEN_BASE_LVDT
+  GPIO_MODER(GPIOA) |= 3u << 4;
+#endif
   GPIO_MODER(GPIOA) = (GPIO_MODER(GPIOA) & ~(3u << 18)) | (2u << 18);
   GPIO_AFRH(GPIOA) = (GPIO_AFRH(GPIOA) & ~(0xFu << 4)) | (7u << 4);
   USART1_BRR = (84000000u + 57600u) / 115200u;
@@ -146,7 +151,7 @@ void hal_init(void) {
    * conversion: the 256 of a 16-bit LVDT reading take about 330 us of the 1 ms period; a DMA
    * scan started by TIM2 would free that time), one conversion per start */
   ADC_CCR = (ADC_CCR & ~(3u << 16)) | (1u << 16);
-  ADC1_SMPR2 = (1u << 0) | (1u << 3);
+  ADC1_SMPR2 = (1u << 0) | (1u << 3) | (1u << 6); /* channels 0, 1, 2: 15 cycles */
   ADC1_SQR1 = 0;
   ADC1_CR2 = 1u;
   /* DWT cycle counter */
@@ -191,18 +196,32 @@ static uint32_t adc(uint32_t ch) {
 
 static int32_t last_lvdt;
 
-int32_t hal_read_lvdt(void) {
+/* an LVDT channel, oversampled 4^(bits-12) times and decimated to PNEUGEN_LVDT_BITS */
+static int32_t read_lvdt_channel(uint32_t ch) {
 #if PNEUGEN_LVDT_BITS > 12
   uint32_t k, sum = 0;
-  for (k = 0; k < (1u << (2 * (PNEUGEN_LVDT_BITS - 12))); ++k) sum += adc(LVDT_CH);
-  last_lvdt = (int32_t)(sum >> (PNEUGEN_LVDT_BITS - 12));
+  for (k = 0; k < (1u << (2 * (PNEUGEN_LVDT_BITS - 12))); ++k) sum += adc(ch);
+  return (int32_t)(sum >> (PNEUGEN_LVDT_BITS - 12));
 #else
-  last_lvdt = (int32_t)(adc(LVDT_CH) >> (12 - PNEUGEN_LVDT_BITS));
+  return (int32_t)(adc(ch) >> (12 - PNEUGEN_LVDT_BITS));
 #endif
+}
+
+int32_t hal_read_lvdt(void) {
+  last_lvdt = read_lvdt_channel(LVDT_CH);
   return last_lvdt;
 }
 
-int32_t hal_read_measured(void) { return last_lvdt; }
+/* the estimator's channel: the actuator's LVDT (PA2) on a rig that has one, else the sprung
+ * mass's (the last hal_read_lvdt). A second oversampled reading costs another ~330 us of the
+ * 1 ms period at 16 bits. */
+int32_t hal_read_measured(void) {
+#if PNEUGEN_BASE_LVDT
+  return read_lvdt_channel(BASE_LVDT_CH);
+#else
+  return last_lvdt;
+#endif
+}
 
 int32_t hal_read_pressure(void) {
   return (int32_t)(adc(PRESSURE_CH) >> (12 - PNEUGEN_PRESSURE_BITS));
