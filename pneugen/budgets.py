@@ -45,6 +45,22 @@ FIRMWARE_CEILING = {
 }
 
 
+# issue 13, item 3: the step on the Cortex-M4F (estimator, board front end and law, all it calls):
+# instructions per sample (PIL in QEMU, the max over the firmware report's scenario) and its
+# code incl. constants (the step image: pneugen_step and what it calls, -Os, --gc-sections;
+# `codegen.cost.link_image`), for either estimator kind
+STEP = {"instructions_per_sample": 3000, "code_bytes": 16 * 1024}
+# regression ceilings where STEP is not met (docs/firmware.md: what the step costs, per piece)
+STEP_CEILING = {"instructions_per_sample": {"harmonic": 4500, "chirp": 4700},
+                "code_bytes": {"harmonic": 23 * 1024, "chirp": 24 * 1024}}
+
+
+def step_limits(kind: str) -> dict:
+    """{"instructions_per_sample", "code_bytes"}: the step's budget for an estimator kind where it
+    is met, else its regression ceiling (what the tests assert)."""
+    return {k: max(STEP[k], STEP_CEILING.get(k, {}).get(kind, STEP[k])) for k in STEP}
+
+
 def instruction_ceiling(law: str) -> dict:
     """{estimator kind: the regression ceiling of the instructions per loop iteration}."""
     b = instruction_budget(law)

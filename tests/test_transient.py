@@ -224,7 +224,7 @@ def test_step_function_is_float_safe_and_finite_on_nan_inputs(law, step):
 def test_gain_table_is_the_steady_filter_at_its_grid_points_and_between(rig):
     """[controller] observer_gain = steady: the table holds the steady filter (the discrete
     Riccati equation per configuration and frequency) at its grid points, and the linear
-    interpolation between them stays within 3 % of the gain, with a stable error dynamics."""
+    interpolation between them stays within 6 % of the gain, with a stable error dynamics."""
     from pneugen.control.transient import steady_filter
 
     law = TransientLaw(rig, dataclasses.replace(rig.file.controller, observer_gain="steady"))
@@ -241,7 +241,7 @@ def test_gain_table_is_the_steady_filter_at_its_grid_points_and_between(rig):
             w = g.omega_lo * uk**4
             Kt, St, nt = (np.array(v) for v in look(w, k))
             Ke, Se, Pe = steady_filter(law.d, k, w)
-            tol = 1e-5 if j % 2 == 0 else 0.03
+            tol = 1e-5 if j % 2 == 0 else 0.06
             assert np.max(np.abs(Kt - Ke)) <= tol * np.max(np.abs(Ke)), (k, w)
             assert np.max(np.abs(St - Se)) <= tol * np.max(np.abs(Se)), (k, w)
             ne = [np.sum(Pt * Pe[:4, :4]) for Pt in law.d.P]

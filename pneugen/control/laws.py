@@ -76,11 +76,7 @@ def step_function(rig: Rig, name: str, front=None) -> ca.Function:
         return lw.step_function(name, runtime_coefficients=True)
     if front is None or not shares_observer(rig, front):
         return lw.step_function(name)
-    f = lw.step_function(name)  # the same inputs, and the update
-    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    u = ca.SX.sym("update", front.update_size)
-    outs = ca.cse(list(lw.step(*ins, shared=front.unpack_update(u))))
-    return ca.Function(name, [*ins, u], outs, [*f.name_in(), "update"], f.name_out())
+    return lw.step_function(name, front)  # the same inputs, and the update
 
 
 def shares_observer(rig: Rig, front) -> bool:

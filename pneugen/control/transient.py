@@ -369,7 +369,7 @@ class GainTable:
         return (self.u_max - 1.0) / (self.points - 1)
 
 
-GAIN_POINTS = 24  # grid points per configuration (interpolation error of the gain < 2.5 %)
+GAIN_POINTS = 16  # grid points per configuration (interpolation error of the gain < 6 %)
 GAIN_LAG = 0.010  # s: a move changes the steady gain this long after it acts
 STEADY_GRACE = 0.1  # s: after start and divergence the steady observer's innovation is not tested
 
@@ -719,17 +719,24 @@ class TransientLaw:
         w_n = _rotate(w, c1, s1)
         return ca.vertcat(xi + ca.mtimes(Pi_a, w_n), w_n)
 
-    def step_function(self, name: str = "pneugen_transient_step") -> ca.Function:
-        """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready) -> (state_next, config,
-        diag) as a CasADi SX Function."""
+    def step_function(self, name: str = "pneugen_transient_step", front=None) -> ca.Function:
+        """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready[, update]) -> (state_next,
+        config, diag) as a CasADi SX Function. front: the board's front end
+        (`control.board.BoardFront`) whose observer the law shares: its packed update
+        (`BoardFront.pack_update`) is one more input, "update" (required when the law shares
+        the observer)."""
         X = ca.SX.sym("state", self.layout.size)
         f, v, xm, pm, rd = (ca.SX.sym(n) for n in ("f_hat", "valid", "x_meas", "p_meas", "ready"))
         ref = ca.SX.sym("ref", 2)
         m = ca.SX.sym("mod2", len(self.paper.coefficient_vector()))
-        outs = ca.cse(list(self.step(X, f, v, xm, pm, ref, m, rd)))  # common subexpressions
-        return ca.Function(name, [X, f, v, xm, pm, ref, m, rd], outs,
-                           ["state", "f_hat", "valid", "x_meas", "p_meas", "ref", "mod2", "ready"],
-                           ["state_next", "config", "diag"])
+        ins = [X, f, v, xm, pm, ref, m, rd]
+        names = ["state", "f_hat", "valid", "x_meas", "p_meas", "ref", "mod2", "ready"]
+        shared = None
+        if front is not None:
+            u = ca.SX.sym("update", front.update_size)
+            ins, names, shared = ins + [u], names + ["update"], front.unpack_update(u)
+        outs = ca.cse(list(self.step(*ins[:8], shared)))  # common subexpressions
+        return ca.Function(name, ins, outs, names, ["state_next", "config", "diag"])
 
     def restrictions(self) -> np.ndarray:
         return np.array([c.C_r for c in self.d.configs])

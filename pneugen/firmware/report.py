@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..budgets import FIRMWARE, instruction_budget
-from ..codegen.cost import FORBIDDEN, binary_graph, worst_depth
+from ..budgets import FIRMWARE, STEP, instruction_budget
+from ..codegen.cost import FORBIDDEN, binary_graph, link_image, worst_depth
 from ..codegen.generate import generate
 from ..errors import PneugenError
 from ..model.rigfile import Rig
@@ -144,6 +144,17 @@ def instructions(rig: Rig, elf: Path, scenario: str) -> dict:
             "samples": int(n), "scenario": scenario, "pil_samples_per_second": pr.samples_per_second}
 
 
+def step_code(gen_dir: Path) -> dict:
+    """The step's code on the Cortex-M4F (issue 13's budget, `budgets.STEP`): pneugen_step and all
+    it calls, linked with --gc-sections from the generated C and the C API at -Os
+    (`codegen.cost.link_image`, the step image `pneugen bench codegen` reports): code and
+    constants."""
+    with tempfile.TemporaryDirectory() as tmp:
+        img = link_image(Path(gen_dir), Path(tmp), "m4", ("pneugen_step",))
+        text, rodata = img.size((".text",)), img.size((".rodata",))
+    return {"code_bytes": text + rodata, "text_bytes": text, "rodata_bytes": rodata}
+
+
 def firmware_report(rig: Rig, build: Path = BUILD, gen_dir: Path = GENERATED,
                     with_chirp: bool = True) -> dict:
     imgs = {k: build_image(rig, k, gen_dir, build) for k in ("rig", "pil")}
@@ -151,6 +162,7 @@ def firmware_report(rig: Rig, build: Path = BUILD, gen_dir: Path = GENERATED,
     st = {k: stack(i.elf, k) for k, i in imgs.items()}
     kind = rig.estimator.kind
     ins = {kind: instructions(rig, imgs["pil"].elf, "fig8" if kind == "harmonic" else "fig9")}
+    ins[kind]["step"] = step_code(gen_dir)
     if with_chirp:
         other = "chirp" if kind == "harmonic" else "harmonic"
         r2 = rig.with_estimator(kind=other)
@@ -160,6 +172,7 @@ def firmware_report(rig: Rig, build: Path = BUILD, gen_dir: Path = GENERATED,
             img2 = build_image(r2, "pil", g, Path(tmp) / "build", check_generated=False)
             ins[other] = instructions(r2, img2.elf, "fig9" if other == "chirp" else "fig8")
             ins[other]["flash_bytes_pil"] = memory(img2.elf)["flash_bytes"]
+            ins[other]["step"] = step_code(g)
     fs, clk = rig.estimator.sample_rate, rig.file.firmware.cpu_clock
     forbidden = sorted({s for m in mem.values() for s in m["symbols"] if FORBIDDEN.match(s)})
     r = mem["rig"]
@@ -212,6 +225,24 @@ def checks(rep: dict) -> list[tuple[str, bool, str]]:
         if k != kind and k in IB:
             out.append((f"{k} loop iteration <= {IB[k]} instructions ({rep.get('law', 'paper')} law)",
                         v["max"] <= IB[k], f"max {v['max']}, median {v['median']}"))
+    out += step_checks(rep)
+    return out
+
+
+def step_checks(rep: dict) -> list[tuple[str, bool, str]]:
+    """(what, ok, figure) for the step's budget of issue 13 (`budgets.STEP`), per estimator kind:
+    the instructions per sample (PIL, max) and the step's code incl. constants."""
+    out = []
+    for k, v in rep["instructions"].items():
+        n = STEP["instructions_per_sample"]
+        out.append((f"{k} step <= {n} instructions per sample (PIL, max; issue 13)",
+                    v["max"] <= n, f"max {v['max']}"))
+        if "step" in v:
+            c = STEP["code_bytes"]
+            s = v["step"]
+            out.append((f"{k} step code incl. constants <= {c} B (issue 13)", s["code_bytes"] <= c,
+                        f"{s['code_bytes']} B ({s['text_bytes']} B code + {s['rodata_bytes']} B "
+                        f"constants)"))
     return out
 
 
