@@ -51,3 +51,12 @@ def verdict(what: str, value: float, limit: float, at_least: bool = False) -> st
     """One report line: PASS/FAIL, what was required, the figure."""
     ok = value >= limit if at_least else value <= limit
     return f"{'PASS' if ok else 'FAIL'}  {what}: {value:.4g}"
+
+# the board's closed-loop targets (issue 13: estimator-driven from the LVDT and the pressure,
+# measured on the response, 10 ms valves, structural damping 0 and 5 %): piecewise scenarios
+# against the oracle (the same law on the true frequency), chirps against C_r,opt, the Fig. 10
+# switching scenarios against the better of the rig's passive pipes
+BOARD = {"piecewise_rms_over_oracle": 1.05, "piecewise_moves_factor": 1.5,
+         "piecewise_moves_extra": 2, "piecewise_wrong_factor": 2.0,
+         "piecewise_wrong_extra_s": 0.3, "chirp_rms_over_opt": 0.85, "chirp_peak_over_opt": 1.10,
+         "chirp_moves_per_s": 5.0, "passive_rms_over_best_pipe": 1.0}

@@ -2,7 +2,7 @@
 
 import pytest
 
-from pneugen.bench.laws import checks, compare
+from pneugen.bench.laws import board_checks, checks, compare
 from pneugen.budgets import LAWS
 from pneugen.model.rigfile import load_rig
 
@@ -30,3 +30,33 @@ def test_transient_law_meets_its_met_targets_on_fig8_and_fig9():
 def test_bench_laws_refuses_a_missing_model(tmp_path):
     assert_one_line_error(run_cli("bench", "laws", "--model", str(tmp_path / "none.toml")),
                           "none.toml")
+
+
+def _row(sc, mode, rms, peak=1.0, moves=0, wrong=0.0, zeta=0.0, rate=0.0):
+    return {"scenario": sc, "mode": mode, "damping_ratio": zeta, "rms_mm": rms, "peak_mm": peak,
+            "moves": moves, "wrong_side_s": wrong, "switches_per_s": rate}
+
+
+def test_board_checks_apply_issue_13s_targets_per_kind():
+    rows = [_row("fig8", "adaptive:transient", 1.04, moves=17, wrong=2.4),
+            _row("fig8", "oracle:transient", 1.0, moves=10, wrong=1.0),
+            _row("fig9", "adaptive:transient", 0.80, peak=1.2, rate=6.0),
+            _row("fig9", "passive:optimal", 1.0, peak=1.0),
+            _row("fig10b", "adaptive:transient", 0.11),
+            _row("fig10b", "passive:narrow", 0.10), _row("fig10b", "passive:wide", 0.50),
+            _row("fig10b", "passive:optimal", 0.05)]  # C_r,opt is not one of the rig's pipes
+    lines = board_checks(rows)
+
+    def says(scenario, what):
+        hit = [ln[:4] for ln in lines if f"  {scenario} zeta 0.00: {what}" in ln]
+        assert len(hit) == 1, (scenario, what, lines)
+        return hit[0]
+
+    assert says("fig8", "rms") == "PASS"       # 1.04 <= 1.05 x the oracle
+    assert says("fig8", "moves") == "PASS"     # 17 <= 1.5 x 10 + 2
+    assert says("fig8", "wrong side") == "FAIL"  # 2.4 > 2 x 1.0 + 0.3
+    assert says("fig9", "rms") == "PASS"       # 0.80 <= 0.85 x C_r,opt
+    assert says("fig9", "peak") == "FAIL"      # 1.2 > 1.10 x C_r,opt
+    assert says("fig9", "moves per") == "FAIL"  # 6 > 5 per second
+    assert says("fig10b", "rms") == "FAIL"     # 0.11 > narrow's 0.10 (not C_r,opt's 0.05)
+    assert len(lines) == 7

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..budgets import BOARD
 from ..budgets import LAWS as TARGETS
 from ..budgets import verdict
 from ..identify.mass import startup_rig
@@ -27,7 +28,12 @@ from ..util import atomic_write, write_json
 from ..toolchain import SCENARIOS as SCENARIO_DIR
 
 SCENARIOS = ("fig8", "fig9", "chirp_down", "fig10a", "fig10b", "iso8608_c")  # the board's
-MODES = ("passive:*", "passive:optimal", "adaptive:paper", "adaptive:transient")
+MODES = ("passive:*", "passive:optimal", "adaptive:paper", "adaptive:transient",
+         "oracle:transient")
+# issue 13's targets on the board (estimator-driven, measured on the response): which kind of
+# target each scenario has
+BOARD_KINDS = {"fig8": "piecewise", "fig9": "chirp", "chirp_down": "chirp", "fig10a": "passive",
+               "fig10b": "passive"}
 DELAYS_MS = (1, 2, 5, 10, 20, 30)
 PLANT_DELAYS_MS = (0, 5, 10, 15, 20, 30)  # the plant's, the controller built for the file's
 
@@ -39,12 +45,14 @@ def _row(run, mode: str, r) -> dict:
     x = r.x[sel]
     amp = sc.file.excitation.amplitude if sc.file.excitation.kind == "chirp" else None
     dur = float(r.t[-1] - r.t[0]) if len(r.t) > 1 else float("nan")
-    wrong = r.wrong_side_time(run.want, st) if mode.startswith("adaptive") else None
+    closed = mode.startswith(("adaptive", "oracle"))
+    wrong = r.wrong_side_time(run.want, st) if closed else None
     return {"scenario": sc.name, "damping_ratio": None, "mode": mode,
             "rms_mm": float(np.sqrt(np.mean(x**2)) * 1e3), "peak_mm": float(np.max(np.abs(x)) * 1e3),
             "rms_over_A": float(np.sqrt(np.mean(x**2)) / amp) if amp else None,
             "peak_over_A": float(np.max(np.abs(x)) / amp) if amp else None,
-            "switches_per_s": len(r.switch_times()) / dur if mode.startswith("adaptive") else 0.0,
+            "switches_per_s": len(r.switch_times()) / dur if closed else 0.0,
+            "moves": len(r.switch_times()) if closed else 0,
             "wrong_side_s": wrong,
             "segments_mm": [s["rms_x"] * 1e3 for s in run.segment_stats(r)],
             "stopped": r.stopped}
@@ -164,6 +172,56 @@ def checks(rows: list) -> list[str]:
     return out
 
 
+def _board_piecewise(a: dict, o: dict, tag: str) -> list[str]:
+    B = BOARD
+    lim_m = B["piecewise_moves_factor"] * o["moves"] + B["piecewise_moves_extra"]
+    lim_w = B["piecewise_wrong_factor"] * o["wrong_side_s"] + B["piecewise_wrong_extra_s"]
+    return [verdict(f"{tag}: rms <= {B['piecewise_rms_over_oracle']} x the oracle's "
+                    f"{o['rms_mm']:.3f} mm (ratio)", a["rms_mm"] / o["rms_mm"],
+                    B["piecewise_rms_over_oracle"]),
+            verdict(f"{tag}: moves <= {B['piecewise_moves_factor']} x the oracle's {o['moves']} + "
+                    f"{B['piecewise_moves_extra']} = {lim_m:g}", a["moves"], lim_m),
+            verdict(f"{tag}: wrong side <= {B['piecewise_wrong_factor']} x the oracle's "
+                    f"{o['wrong_side_s']:.2f} s + {B['piecewise_wrong_extra_s']} s = {lim_w:.2f} s",
+                    a["wrong_side_s"], lim_w)]
+
+
+def _board_chirp(a: dict, opt: dict, tag: str) -> list[str]:
+    B = BOARD
+    return [verdict(f"{tag}: rms <= {B['chirp_rms_over_opt']} x C_r,opt's {opt['rms_mm']:.3f} mm "
+                    f"(ratio)", a["rms_mm"] / opt["rms_mm"], B["chirp_rms_over_opt"]),
+            verdict(f"{tag}: peak <= {B['chirp_peak_over_opt']} x C_r,opt's {opt['peak_mm']:.3f} "
+                    f"mm (ratio)", a["peak_mm"] / opt["peak_mm"], B["chirp_peak_over_opt"]),
+            verdict(f"{tag}: moves per second <= {B['chirp_moves_per_s']}", a["switches_per_s"],
+                    B["chirp_moves_per_s"])]
+
+
+def board_checks(rows: list, law: str = "transient") -> list[str]:
+    """Issue 13's targets for the board (`budgets.BOARD`), per scenario of `BOARD_KINDS` and
+    damping: piecewise against the oracle, chirps against C_r,opt, Fig. 10 against the better
+    of the rig's pipes."""
+    out = []
+    for a in rows:
+        kind = BOARD_KINDS.get(a["scenario"])
+        if a["mode"] != f"adaptive:{law}" or kind is None:
+            continue
+        peers = {r["mode"]: r for r in rows if r["scenario"] == a["scenario"]
+                 and r["damping_ratio"] == a["damping_ratio"]}
+        tag = f"{a['scenario']} zeta {a['damping_ratio']:.2f}"
+        if kind == "piecewise" and f"oracle:{law}" in peers:
+            out += _board_piecewise(a, peers[f"oracle:{law}"], tag)
+        elif kind == "chirp" and "passive:optimal" in peers:
+            out += _board_chirp(a, peers["passive:optimal"], tag)
+        elif kind == "passive":
+            pipes = [r for m, r in peers.items() if m.startswith("passive:") and
+                     m != "passive:optimal"]
+            best = min(pipes, key=lambda r: r["rms_mm"])
+            out.append(verdict(f"{tag}: rms <= the best pipe's ({best['mode'].split(':')[1]}, "
+                               f"{best['rms_mm']:.3f} mm; ratio)", a["rms_mm"] / best["rms_mm"],
+                               BOARD["passive_rms_over_best_pipe"]))
+    return out
+
+
 def plot_sweep(rows: list, path: Path) -> Path | None:
     try:
         import matplotlib
@@ -213,7 +271,9 @@ def run(rig: Rig, out_dir: Path, sweep: bool = True) -> dict:
             f"travel {rig.file.valves.travel * 1e3:g} ms; estimator-driven; x after each "
             "scenario's settle time. Damped rows: zeta of the soft configuration, stated in the "
             "controller's model.", "", table(rows), "", "## Targets", "",
-            *[f"- {c}" for c in checks(rows)], ""]
+            *[f"- {c}" for c in checks(rows)], "",
+            "## The board's targets (issue 13: estimated from the LVDT and the pressure)", "",
+            *[f"- {c}" for c in board_checks(rows)], ""]
     if sw:
         text += ["## Valve delay sweep", "", "| scenario | law | delay ms | rms mm | peak mm | "
                  "rms/A | peak/A | moves/s |", "|---|---|---|---|---|---|---|---|"]
@@ -233,5 +293,6 @@ def run(rig: Rig, out_dir: Path, sweep: bool = True) -> dict:
     md = "\n".join(text) + "\n"
     atomic_write(out_dir / "laws.md", lambda fh: fh.write(md), text=True)
     write_json(out_dir / "laws.json", {"rows": rows, "sweep": sw, "mismatch": mm,
-                                       "checks": checks(rows)})
-    return {"rows": rows, "sweep": sw, "mismatch": mm, "checks": checks(rows), "text": md}
+                                       "checks": checks(rows), "board_checks": board_checks(rows)})
+    return {"rows": rows, "sweep": sw, "mismatch": mm, "checks": checks(rows),
+            "board_checks": board_checks(rows), "text": md}

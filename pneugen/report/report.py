@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..bench.estimators import run as bench_run
-from ..bench.laws import PHASE_LOCKED, checks as law_checks, compare
+from ..bench.laws import PHASE_LOCKED, board_checks, checks as law_checks, compare
 from ..codegen.cost import cost_report, format_report as cost_text
 from ..codegen.generate import DEFAULT_OUT, check
 from ..errors import PneugenError
@@ -258,8 +258,13 @@ def _laws(doc, rig: Rig, log) -> dict:
                 " / ".join(f"{v:.2f}" for v in r["segments_mm"])] for r in rows])
     lines = law_checks(rows)
     doc.pre("\n".join(lines))
+    board = board_checks(rows)
+    doc.p("The board's targets (issue 13: the estimate from the LVDT and the pressure; "
+          "piecewise against the oracle, chirps against C_r,opt, Fig. 10 against the better "
+          "pipe):")
+    doc.pre("\n".join(board))
     doc.p(PHASE_LOCKED)
-    return {"rows": rows, "checks": lines}
+    return {"rows": rows, "checks": lines, "board_checks": board}
 
 
 def _firmware(doc, rig: Rig, out: Path, log) -> dict:
