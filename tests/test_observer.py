@@ -12,7 +12,7 @@ from pneugen.control.board import BoardFront
 from pneugen.control.laws import loop_law
 from pneugen.control.observer import BaseMotionObserver, augmented, design, steady_gain, van_loan
 from pneugen.estimators.excitation import MoveAwareEstimator
-from pneugen.estimators.windowed import CasadiOps, WindowedEstimator
+from pneugen.estimators.windowed import CasadiOps, NumpyOps, WindowedEstimator
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.loop import board_front, controller_reference, fixed_schedule, run_fixed
 from pneugen.sim.run import format_table, run_scenario
@@ -121,6 +121,25 @@ def test_estimate_is_held_through_a_move_and_its_transient(rig):
     assert np.all(v[after])
     assert np.max(np.abs(f[after] / 3.0 - 1)) < 0.02
     assert np.max(np.abs(f_plain[after] / 3.0 - 1)) > 0.02
+
+
+def test_a_move_episode_ends_with_the_first_estimate_of_its_own(rig):
+    """Held across a move until a window planned after it is usable; once the estimator has
+    answered, a later invalid gap of its own is invalid: the move's held estimate (3 Hz) is not
+    issued again in place of the fresh one (2.5 Hz)."""
+    ma = MoveAwareEstimator(rig.estimator, 0)
+    g = {"f_out": 0.0, "valid": 0.0, "since_valid": 0.0}
+    # long after the move (windows planned after it are complete), a fresh valid estimate
+    extra = [1.0, 10_000.0, 3.0, 1.0, 0.0]
+    g1, extra, outs = ma.post(dict(g), extra, [2.5, 1.0, 0.9], NumpyOps)
+    assert outs[:2] == [2.5, 1.0]
+    # then the windowed estimator has nothing usable for a sample: invalid, not 3 Hz
+    g2, extra, outs = ma.post(dict(g1), extra, [2.5, 0.0, 0.0], NumpyOps)
+    assert outs[1] == 0.0 and outs[0] == 2.5
+    # a new move holds the estimate of its moment again
+    _, extra, _ = ma.pre(dict(g1, f_out=2.5, valid=1.0), extra, 0.0, NumpyOps)
+    _, _, outs = ma.post(dict(g1), extra, [2.5, 0.0, 0.0], NumpyOps)
+    assert outs[:2] == [2.5, 1.0]
 
 
 def test_noise_floor_keeps_filtered_noise_from_being_a_frequency(rig):

@@ -104,6 +104,9 @@ class MoveAwareEstimator:
                         ops.lor(since < full, v_est < 0.5))
         since_est = ops.where(held, ops.fmin(since_est + 1.0, BIG),
                               ops.where(v_est > 0.5, 0.0, ops.fmin(since_est + 1.0, BIG)))
+        # the episode ends at the first estimate of its own after the move: a later invalid
+        # gap is the windowed estimator's own (the move's held estimate is not issued again)
+        v_hold = ops.where(held, v_hold, ops.where(v_est > 0.5, 0.0, v_hold))
         f = ops.where(held, f_hold, f_est)
         v = ops.where(held, 1.0, v_est)
         # while held, the windows are planned from the held estimate
