@@ -1,9 +1,16 @@
-"""Helpers shared by the tests (subprocess CLI runs, one-line error checks)."""
+"""Helpers shared by the tests (subprocess CLI runs, one-line error checks, the
+fault-override scenario)."""
 
+import dataclasses
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
+
+from pneugen.sim.excitation import build_excitation
+from pneugen.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "nieto2011.toml"
@@ -31,3 +38,36 @@ def assert_one_line_error(cp, *fragments, code=None):
     assert "Traceback" not in cp.stderr
     for frag in fragments:
         assert frag in lines[0], (frag, lines[0])
+
+
+# the fault-override tests (test_codegen, test_firmware): the valves forced to the safe
+# configuration (the narrow pipe) from OVERRIDE_AT for OVERRIDE_SAMPLES samples, 3 s into a
+# 4.5 Hz tone (the wide pipe's side of f_tr), measured as the board does
+OVERRIDE_AT = 6000
+OVERRIDE_SAMPLES = 250
+
+
+def override_excitation(rig, tmp_path, seconds: float = 9.0):
+    """fig8 (the board's configuration) shortened: 3 mm at 2 Hz for 3 s, then 1.5 mm at 4.5 Hz."""
+    text = (ROOT / "models" / "scenarios" / "fig8.toml").read_text()
+    head, s1, s2, _ = text.split("[[excitation.segment]]")
+    loop = text[text.index("[loop]"):]
+    text = "[[excitation.segment]]".join(
+        [head, s1.replace("duration = 10.0", "duration = 3.0"),
+         s2.replace("duration = 10.0", "duration = 7.0")]) + "\n" + loop
+    p = tmp_path / "fig8_wide.toml"
+    p.write_text(text)
+    ex = build_excitation(load_scenario(p), rig, rig.estimator.sample_rate)
+    n = int(round(seconds * rig.estimator.sample_rate))
+    return dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
+                               f_true=ex.f_true[:n])
+
+
+def after_override(r, end: int, seconds: float = 2.0) -> dict:
+    """Valve moves and the estimate's relative error in the `seconds` after sample `end` (the
+    override's end) of a loop result."""
+    sel = slice(end, end + int(round(seconds / (r.t[1] - r.t[0]))))
+    err = np.abs(r.f_hat[sel] / r.f_true[sel] - 1)
+    return {"moves": int(np.count_nonzero(np.diff(r.pipe[sel]) != 0)),
+            "f_err_max": float(err.max()), "f_err_mean": float(err.mean()),
+            "rms_x_mm": float(1e3 * np.sqrt(np.mean(r.x[sel] ** 2)))}

@@ -18,7 +18,8 @@ from pneugen.errors import ModelFileError, PneugenError
 from pneugen.estimators.windowed import WindowedEstimator
 from pneugen.model.rigfile import parse_rig
 
-from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
+from .helpers import (MODEL, OVERRIDE_AT, OVERRIDE_SAMPLES, ROOT, after_override,
+                      assert_one_line_error, override_excitation, run_cli)
 
 GEN = ROOT / "generated"
 API = ROOT / "firmware" / "api"
@@ -445,3 +446,106 @@ def test_simulate_c_runs_the_given_models_code(tmp_path, model_text):
     py = run_scenario(rig, load_scenario(sc), ["adaptive"], progress=False).results["adaptive"]
     assert out["rms_x"] == pytest.approx(float(np.sqrt(np.mean(py.x[py.t >= 1.0] ** 2))),
                                          rel=0.02)
+
+
+def _overridden(rig, ex, ctl, report=True, mask=None):
+    """The closed loop with the valves forced to `mask` (default: the safe configuration's) over
+    OVERRIDE_AT .. + OVERRIDE_SAMPLES, the controller told as app.c tells it (report)."""
+    from pneugen.control.laws import layout
+    from pneugen.sim.harness import Overridden, run_loop
+    from pneugen.sim.loop import loop_harness, loop_result
+
+    _, valves, safe = layout(rig)
+    at = range(OVERRIDE_AT, OVERRIDE_AT + OVERRIDE_SAMPLES)
+    o = Overridden(ctl, at, valves[safe] if mask is None else mask, report)
+    rec = run_loop(loop_harness(rig, "response"), o, ex, valves[safe])
+    return loop_result(rig, ex, rec, "overridden", valves, safe, 0.0)
+
+
+def test_valves_override_python_equals_double_c(rig, board_libs, tmp_path):
+    """The valves forced safe (the narrow pipe) for 250 samples in the middle of a 4.5 Hz tone
+    (the wide pipe), as the firmware does during a fault and its recovery, the mask driven told
+    to the controller every sample (`sim.harness.Overridden`: valves_expected before a step
+    whose valves are known, valves_applied after each): Python (`PythonCounts`) = double C
+    (pneugen_valves_expected / _applied) at every sample. Against the controller not told (the
+    firmware before): its observer stays healthy, and after the override its estimate is closer
+    with no more moves."""
+    from pneugen.config.timing import Timing
+    from pneugen.control.laws import layout
+    from pneugen.identify.mass import startup_rig
+    from pneugen.sim.loop import PythonCounts
+
+    ex = override_excitation(rig, tmp_path)
+    pc = PythonCounts(rig, False, startup_rig(rig), design_rig=rig, measured="response")
+    py = _overridden(rig, ex, pc)
+    lib = board_libs["double"]
+    lib.start()
+    c = _overridden(rig, ex, lib)
+    end = OVERRIDE_AT + OVERRIDE_SAMPLES
+    d, safe = Timing.of(rig).valve_delay, layout(rig)[2]
+    assert np.all(c.pipe[OVERRIDE_AT + d:end + d] == safe)  # acting: the valve delay later
+    assert c.pipe[OVERRIDE_AT + d - 1] != safe
+    np.testing.assert_array_equal(c.pipe, py.pipe)
+    np.testing.assert_array_equal(c.healthy, py.healthy)
+    np.testing.assert_array_equal(c.valid, py.valid)
+    np.testing.assert_allclose(c.f_hat, py.f_hat, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(c.x, py.x, rtol=0, atol=1e-12)
+    lib.start()
+    before = _overridden(rig, ex, lib, report=False)
+    # not told, the law's observer sees the narrow pipe act where it propagates the wide one:
+    # diverged within 10 ms (measured: 6 ms), the paper law acts (0.45 s); told, healthy
+    assert c.healthy[OVERRIDE_AT - 1000:end + 2000].all()
+    assert not before.healthy[OVERRIDE_AT:OVERRIDE_AT + 20].all()
+    a, b = after_override(c, end), after_override(before, end)
+    # measured: f_hat error max 3.5 % against 29.8 %, mean 1.0 against 5.2 %; 9 moves each
+    assert a["f_err_max"] <= 0.05 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
+    assert a["f_err_mean"] < 0.5 * b["f_err_mean"], (a, b)
+    assert a["moves"] <= b["moves"], (a, b)
+
+
+def test_valves_applied_refuses_a_mask_that_is_no_configuration(rig, board_libs, tmp_path):
+    """All shut without [valves] allow_closed (or two pipes open) is no configuration: the C
+    returns 1 and keeps following its command (the run equals the controller not told), as
+    `PythonCounts` does; before any step there is nothing to apply it to (2)."""
+    from pneugen.identify.mass import startup_rig
+    from pneugen.sim.loop import PythonCounts
+
+    lib = board_libs["double"]
+    lib.reset()
+    assert lib.valves_applied(1) == 2 and lib.valves_applied(0) == 1
+    pc = PythonCounts(rig, False, startup_rig(rig), design_rig=rig, measured="response")
+    assert pc.valves_applied(1) == 2 and pc.valves_applied(0) == 1
+    assert not rig.file.valves.allow_closed
+    ex = _short(override_excitation(rig, tmp_path), OVERRIDE_AT + OVERRIDE_SAMPLES + 500)
+    runs = []
+    for report in (True, False):
+        lib.start()
+        runs.append(_overridden(rig, ex, lib, report, mask=0))
+    np.testing.assert_array_equal(runs[0].pipe, runs[1].pipe)
+    np.testing.assert_array_equal(runs[0].f_hat, runs[1].f_hat)
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)
+    for ctl in (lib, pc):
+        ctl.step([32768, 32768, 2000])
+        assert ctl.valves_applied(0) == 1 and ctl.valves_applied(3) == 1
+        assert ctl.valves_expected(0) == 1 and ctl.valves_applied(2) == 0
+
+
+def test_valves_override_paper_law_python_equals_double_c(rig, tmp_path):
+    """The paper law behind the front end: its state is its choice of pipe and stays; the front
+    end's tracking follows the valves (pneugen_valves_applied makes front_commit again, not the
+    law): double C = Python at every sample across the override."""
+    from pneugen.identify.mass import startup_rig
+    from pneugen.sim.loop import PythonCounts
+
+    r = rig.with_controller(law="paper")
+    ex = _short(override_excitation(r, tmp_path), OVERRIDE_AT + OVERRIDE_SAMPLES + 1500)
+    pc = PythonCounts(r, False, startup_rig(r), design_rig=r, measured="response")
+    py = _overridden(r, ex, pc)
+    lib = CController(r, "double")
+    assert lib.has_front
+    lib.start()
+    c = _overridden(r, ex, lib)
+    assert py.switch_times() and c.switch_times() == py.switch_times()
+    np.testing.assert_array_equal(c.pipe, py.pipe)
+    np.testing.assert_array_equal(c.valid, py.valid)
+    np.testing.assert_allclose(c.f_hat, py.f_hat, rtol=1e-12, atol=0)

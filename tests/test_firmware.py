@@ -7,6 +7,7 @@ import struct
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pneugen.budgets import FIRMWARE, FIRMWARE_CEILING, instruction_budget, instruction_ceiling
@@ -14,13 +15,16 @@ from pneugen.codegen.cost import FORBIDDEN
 from pneugen.errors import ModelFileError, PneugenError
 from pneugen.firmware import flash as FL
 from pneugen.firmware.build import build_image, generated_hash
-from pneugen.firmware.pil import CPU_FAULT, HANG, TIGHT_DEADLINE, PilError, PilSession
+from pneugen.codegen.sil import CController
+from pneugen.control.laws import layout
+from pneugen.firmware.pil import CPU_FAULT, HANG, TIGHT_DEADLINE, PilError, PilSession, run_pil
 from pneugen.firmware.report import fpu_before_float, memory, semihosting_sites, stack
 from pneugen.firmware.verify import verify_chain
 from pneugen.identify.mass import startup_counts
 from pneugen.model.rigfile import load_rig, parse_rig
 
-from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
+from .helpers import (MODEL, OVERRIDE_AT, OVERRIDE_SAMPLES, ROOT, after_override,
+                      assert_one_line_error, override_excitation, run_cli)
 
 SC = ROOT / "models" / "scenarios"
 GEN = ROOT / "generated"
@@ -195,6 +199,54 @@ def test_pil_sensor_faults_safe_valves_count_and_recover(rig, images):
         assert r.faults & 0x04 and r.valves == safe and r.fault_count == 2
         r = pil.step(_tone(k), p0, flags=TIGHT_DEADLINE)
         assert r.faults & 0x10 and r.valves == safe
+
+
+def test_pil_fault_override_is_followed_by_the_controller(rig, images, tmp_path):
+    """A fault in the closed loop (50 iterations over their deadline, TIGHT_DEADLINE) 3 s into a
+    4.5 Hz tone, where the wide pipe is open: app.c drives the safe valves (the narrow pipe) for
+    the fault and recover_time after it and tells the controller (pneugen_valves_expected,
+    pneugen_valves_applied). The firmware = the float SIL overridden the same way and told
+    (`sim.harness.Overridden`), bit for bit at every sample. Against the firmware before (the
+    controller not told: the float SIL with report=False, which the image before this change
+    matched bit for bit): in the 2 s after the recovery the estimate is closer and there are no
+    more valve moves; the update made again costs instructions at the fault's onset only."""
+    from pneugen.sim.harness import Overridden, run_loop
+    from pneugen.sim.loop import loop_harness, loop_result
+
+    _, valves, safe = layout(rig)
+    ex = override_excitation(rig, tmp_path)
+    fault = range(OVERRIDE_AT, OVERRIDE_AT + OVERRIDE_SAMPLES - round(
+        rig.file.firmware.recover_time * rig.estimator.sample_rate))
+    pil = run_pil(rig, ex, "response", images["pil"].elf,
+                  flags_at={k: TIGHT_DEADLINE for k in fault})
+    rep = pil.reports
+    end = OVERRIDE_AT + OVERRIDE_SAMPLES
+    driven = np.array([r.valves for r in rep])
+    assert np.all(driven[OVERRIDE_AT:end] == valves[safe]) and driven[end] != valves[safe]
+    assert [k for k, r in enumerate(rep) if r.faults] == list(fault)
+    # after the recovery the valves are the controller's command again
+    assert all(r.valves == valves[r.pipe] for r in rep[end:])
+    lib = CController(rig, "float")
+    sil = {}
+    for report in (True, False):
+        lib.start()
+        o = Overridden(lib, range(OVERRIDE_AT, end), valves[safe], report)
+        rec = run_loop(loop_harness(rig, "response"), o, ex, valves[safe])
+        sil[report] = loop_result(rig, ex, rec, "sil", valves, safe, 0.0)
+    res = pil.result
+    np.testing.assert_array_equal(res.pipe, sil[True].pipe)
+    assert np.array_equal(res.f_hat, sil[True].f_hat)  # bit for bit
+    a, b = after_override(res, end), after_override(sil[False], end)
+    # measured: f_hat error max 3.7 % against 18.8 %, mean 1.2 against 5.2 %; 9 moves each
+    assert a["f_err_max"] <= 0.05 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
+    assert a["f_err_mean"] < 0.5 * b["f_err_mean"], (a, b)
+    assert a["moves"] <= b["moves"], (a, b)
+    # the fault's first iteration makes the update again (the command was the wide pipe); in
+    # the recovery the valves are known before the step (pneugen_valves_expected)
+    ins = pil.instructions
+    normal = instruction_ceiling(rig.file.controller.law)["harmonic"]
+    assert np.flatnonzero(ins > normal).tolist() == [OVERRIDE_AT], ins[ins > normal]
+    assert ins[OVERRIDE_AT] <= 2 * normal
 
 
 def test_pil_refuses_an_implausible_static_reading(rig, images):

@@ -217,3 +217,39 @@ def test_step_function_is_float_safe_and_finite_on_nan_inputs(law, step):
         out = step(X, f, v, x, p, [0.0, 2.5e5], mod2, 1.0)
         assert np.all(np.isfinite(np.array(out[0]))), args
         assert int(out[1]) in range(law.n_configs)
+
+
+def test_the_command_state_follows_the_valves_applied(rig, law, step):
+    """`applied` (the valve mask driven at the sample: the firmware's safe valves during a fault)
+    replaces the command in the law's state, not in its answer: a move the law did not command
+    costs no token and restarts the gap; the law's own command (-1, its own mask) or a mask that
+    is no configuration (all shut without allow_closed) leave the state as without the input."""
+    fa = law.step_function(applied=True)
+    S, cfg = _simulate(rig, law, step, 2000, f=4.5)
+    X = S[-1]
+    assert cfg[-1] == 1 and X[LAYOUT.index("since")] > law.d.gap  # wide, settled
+    mod2 = law.paper.coefficient_vector()
+    ref = [0.0, rig.static_gauge_pressure]
+    x_m, p_m = 0.0, rig.static_gauge_pressure
+    own = step(X, 4.5, 1.0, x_m, p_m, ref, mod2, 1.0)
+    valves = [c.valves for c in law.d.configs]
+    for mask in (-1.0, float(valves[1]), 0.0, 3.0):  # the command, its mask, no configuration
+        out = fa(X, 4.5, 1.0, x_m, p_m, ref, mod2, 1.0, mask)
+        for a, b in zip(out, own):
+            np.testing.assert_array_equal(np.array(a), np.array(b))
+    safe = float(valves[law.paper.safe])
+    st, c, _ = fa(X, 4.5, 1.0, x_m, p_m, ref, mod2, 1.0, safe)
+    st, st0 = np.array(st).ravel(), np.array(own[0]).ravel()
+    assert int(c) == int(own[1]) == 1  # the answer is the law's own
+    assert st[LAYOUT.index("cmd")] == law.paper.safe and st[LAYOUT.index("prev")] == 1
+    assert st[LAYOUT.index("since")] == 0.0
+    assert st[LAYOUT.index("tokens")] == st0[LAYOUT.index("tokens")]
+    # the observer propagates under the configuration acting: still wide (the valve delay)
+    np.testing.assert_array_equal(st[:NZ], st0[:NZ])
+    # overridden while the law moves: no token spent, the gap runs from the override
+    Y = st.copy()
+    for _ in range(law.d.gap):
+        Y = np.array(fa(Y, 4.5, 1.0, x_m, p_m, ref, mod2, 1.0, safe)[0]).ravel()
+    assert Y[LAYOUT.index("cmd")] == law.paper.safe
+    assert Y[LAYOUT.index("since")] == law.d.gap
+    assert Y[LAYOUT.index("tokens")] >= st[LAYOUT.index("tokens")]

@@ -57,6 +57,16 @@ static casadi_real update[PNEUGEN_FRONT_UPDATE_SIZE];
 static casadi_real mod2[PNEUGEN_MOD2_SIZE];
 static casadi_real ref[2]; /* (LVDT displacement, gauge pressure) of the start-up reading */
 static int initialised;
+/* the last step's inputs of the law and of front_commit: pneugen_valves_applied makes the
+ * sample's state update again from them (the state before it is still in the other buffer) */
+static struct {
+  casadi_real f_hat, gate, lvdt, p_gauge, ready, pipe;
+  uint32_t valves; /* the command's valve mask */
+  uint32_t used;   /* the valve mask the state update was made with */
+  int pending;     /* a step ran since the last reset, start-up reading or front step */
+} last;
+static uint32_t expected;  /* pneugen_valves_expected: the mask the next step's update assumes */
+static int expected_set;
 
 #define CHAIN(k) chain_buf[chain_sel[k]][k]
 #define CHAIN_NEXT(k) chain_buf[chain_sel[k] ^ 1][k]
@@ -98,6 +108,8 @@ void pneugen_reset(void) {
   ref[1] = PNEUGEN_P_GAUGE_NOMINAL;
   pos0 = 0;
   initialised = 0;
+  last.pending = 0;
+  expected_set = 0;
 }
 
 const char *pneugen_model_sha256(void) { return PNEUGEN_MODEL_SHA256; }
@@ -118,6 +130,7 @@ int pneugen_init(casadi_real p_gauge, casadi_real z, pneugen_init_t *info) {
   res[4] = &valid;
   res[5] = m2;
   pneugen_init_reading(arg, res, iw, w, 0);
+  last.pending = 0; /* the law's coefficients and reference may change here */
   initialised = valid > (casadi_real)0.5;
   if (initialised) {
     copy(mod2, m2, PNEUGEN_MOD2_SIZE);
@@ -292,18 +305,19 @@ static void front_settle(casadi_real settling) {
     for (k = 0; k < K; ++k) CHAIN(k)[PNEUGEN_EST_ACTIVE_INDEX] = (casadi_real)0;
 }
 
-/* front 3: the configuration commanded (acting `delay` samples later) and the observer's
- * prediction under the one acting over the next sample */
-static void front_commit(casadi_real *config, casadi_real delay) {
+/* front 3: the configuration at the valves (the command, or the valve mask `applied` when it is
+ * a configuration; acting `delay` samples later) and the observer's prediction under the one
+ * acting over the next sample: from the tracking `track` into `track_next` and `obs_next` */
+static void front_commit(const casadi_real *track, casadi_real *track_next, casadi_real *obs_next,
+                         casadi_real config, casadi_real delay, casadi_real applied) {
   arg[0] = update;
-  arg[1] = TRACK;
-  arg[2] = config;
+  arg[1] = track;
+  arg[2] = &config;
   arg[3] = &delay;
-  res[0] = OBS_NEXT;
-  res[1] = TRACK_NEXT;
+  arg[4] = &applied;
+  res[0] = obs_next;
+  res[1] = track_next;
   pneugen_front_commit(arg, res, iw, w, 0);
-  obs_sel ^= 1;
-  track_sel ^= 1;
 }
 #endif
 
@@ -330,42 +344,59 @@ static void estimate(casadi_real sample, casadi_real *lvdt, casadi_real *p_gauge
 #endif
 }
 
-/* 5. controller (held until initialised). Paper law: the pipe with the lowest |X/Y| at f_hat.
- * Transient law: observer + valve moves around that choice (control/transient.py). Returns the
- * observer's health (1 for the paper law). */
-static int controller(casadi_real *f_hat, casadi_real valid, casadi_real *lvdt,
-                      casadi_real *p_gauge, casadi_real *pipe) {
-  casadi_real gate = initialised ? valid : (casadi_real)0;
-  arg[0] = CTL;
-  arg[1] = f_hat;
-  arg[2] = &gate;
+/* the law's step on the inputs kept in `last`, from `state` into `state_next`; applied: the
+ * valve mask driven at the sample (-1: the command; the transient law's command state follows
+ * it, the paper law has no such input) */
+static void law(const casadi_real *state, casadi_real *state_next, casadi_real applied,
+                casadi_real *pipe, casadi_real *diag) {
+  arg[0] = state;
+  arg[1] = &last.f_hat;
+  arg[2] = &last.gate;
 #if PNEUGEN_LAW_TRANSIENT
-  casadi_real ready = initialised ? (casadi_real)1 : (casadi_real)0, diag[3];
-  arg[3] = lvdt;
-  arg[4] = p_gauge;
+  arg[3] = &last.lvdt;
+  arg[4] = &last.p_gauge;
   arg[5] = ref;
   arg[6] = mod2;
-  arg[7] = &ready;
-#if PNEUGEN_LAW_SHARED
+  arg[7] = &last.ready;
+#if PNEUGEN_FRONT_OBSERVER && PNEUGEN_LAW_SHARED
   arg[8] = update; /* the front end's observer update: the law's observer */
+  arg[9] = &applied;
+#else
+  arg[8] = &applied;
 #endif
-  res[0] = CTL_NEXT;
+  res[0] = state_next;
   res[1] = pipe;
   res[2] = diag;
 #else
-  (void)lvdt;
-  (void)p_gauge;
+  (void)applied;
   arg[3] = mod2;
-  res[0] = CTL_NEXT;
+  res[0] = state_next;
   res[1] = pipe;
+  diag[0] = (casadi_real)1;
 #endif
   pneugen_controller_step(arg, res, iw, w, 0);
+}
+
+/* 5. controller (held until initialised). Paper law: the pipe with the lowest |X/Y| at f_hat.
+ * Transient law: observer + valve moves around that choice (control/transient.py). Returns the
+ * observer's health (1 for the paper law). */
+static int controller(casadi_real f_hat, casadi_real valid, casadi_real lvdt,
+                      casadi_real p_gauge, casadi_real applied, casadi_real *pipe) {
+  casadi_real diag[3];
+  last.f_hat = f_hat;
+  last.gate = initialised ? valid : (casadi_real)0;
+  last.lvdt = lvdt;
+  last.p_gauge = p_gauge;
+  last.ready = initialised ? (casadi_real)1 : (casadi_real)0;
+  law(CTL, CTL_NEXT, applied, pipe, diag);
   ctl_sel ^= 1;
-#if PNEUGEN_LAW_TRANSIENT
   return diag[0] > (casadi_real)0.5;
-#else
-  return 1;
-#endif
+}
+
+/* the configuration index the law answered, as the C API reports it (out of range: safe) */
+static int config_of(casadi_real pipe) {
+  int k = (int)(pipe + (casadi_real)0.5);
+  return (k < 0 || k >= PNEUGEN_N_CONFIGS) ? PNEUGEN_SAFE_CONFIG : k;
 }
 
 static void fill(pneugen_out_t *out, casadi_real f_hat, casadi_real quality, casadi_real valid,
@@ -374,8 +405,7 @@ static void fill(pneugen_out_t *out, casadi_real f_hat, casadi_real quality, cas
   out->f_hat = f_hat;
   out->quality = quality;
   out->valid = valid > (casadi_real)0.5;
-  out->pipe = (int)(pipe + (casadi_real)0.5);
-  if (out->pipe < 0 || out->pipe >= PNEUGEN_N_CONFIGS) out->pipe = PNEUGEN_SAFE_CONFIG;
+  out->pipe = config_of(pipe);
   out->valves = pneugen_config_valves[out->pipe];
   out->healthy = healthy;
   out->initialised = initialised;
@@ -384,16 +414,66 @@ static void fill(pneugen_out_t *out, casadi_real f_hat, casadi_real quality, cas
 }
 
 int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out) {
-  casadi_real good, f_hat, valid, quality, pipe, y;
+  casadi_real good, f_hat, valid, quality, pipe, y, applied;
   int healthy;
   if (!stepped && !initialised) pneugen_reset();
   stepped = 1;
+  /* the valve mask the update assumes: the one announced (a configuration), else the command */
+  applied = expected_set ? (casadi_real)expected : (casadi_real)-1;
   estimate(sample, &lvdt, &p_gauge, &y, &good, &f_hat, &valid, &quality);
-  healthy = controller(&f_hat, valid, &lvdt, &p_gauge, &pipe);
+  healthy = controller(f_hat, valid, lvdt, p_gauge, applied, &pipe);
 #if PNEUGEN_FRONT_OBSERVER
-  front_commit(&pipe, (casadi_real)PNEUGEN_FRONT_DELAY);
+  front_commit(TRACK, TRACK_NEXT, OBS_NEXT, pipe, (casadi_real)PNEUGEN_FRONT_DELAY, applied);
+  obs_sel ^= 1;
+  track_sel ^= 1;
 #endif
+  last.pipe = pipe;
+  last.valves = pneugen_config_valves[config_of(pipe)];
+  last.used = expected_set ? expected : last.valves;
+  last.pending = 1;
+  expected_set = 0;
   fill(out, f_hat, quality, valid, pipe, healthy, good, y);
+  return 0;
+}
+
+static int is_config(uint32_t valves) {
+  int k;
+  for (k = 0; k < PNEUGEN_N_CONFIGS; ++k)
+    if (pneugen_config_valves[k] == valves) return 1;
+  return 0;
+}
+
+/* the sample's update again with the valve mask `a` (-1: the command), from the state before it
+ * (the other buffer) and the same inputs; the command it answers is the same. The paper law's
+ * state is its own choice (no input for the valves): only the front end's tracking follows. */
+static void reapply(casadi_real a) {
+#if PNEUGEN_LAW_TRANSIENT
+  casadi_real pipe, diag[3];
+  law(ctl_buf[ctl_sel ^ 1], CTL, a, &pipe, diag);
+#endif
+#if PNEUGEN_FRONT_OBSERVER
+  front_commit(track_buf[track_sel ^ 1], TRACK, OBS, last.pipe, (casadi_real)PNEUGEN_FRONT_DELAY,
+               a);
+#endif
+  (void)a;
+}
+
+int pneugen_valves_applied(uint32_t valves) {
+  int known = is_config(valves);
+  uint32_t at;
+  if (!last.pending) return known ? 2 : 1;
+  at = known ? valves : last.valves; /* no configuration: the controller follows its command */
+  if (at != last.used) {
+    reapply((casadi_real)at); /* the command's own mask updates as -1 does */
+    last.used = at;
+  }
+  return known ? 0 : 1;
+}
+
+int pneugen_valves_expected(uint32_t valves) {
+  if (!is_config(valves)) return 1;
+  expected = valves;
+  expected_set = 1;
   return 0;
 }
 
@@ -405,7 +485,11 @@ int pneugen_front_step(casadi_real lvdt, casadi_real p_gauge, int config, pneuge
   stepped = 1;
   c = (casadi_real)config;
   estimate((casadi_real)0, &lvdt, &p_gauge, &y, &good, &f_hat, &valid, &quality);
-  front_commit(&c, (casadi_real)0); /* acting from this sample on */
+  front_commit(TRACK, TRACK_NEXT, OBS_NEXT, c, (casadi_real)0, (casadi_real)-1); /* acting now */
+  obs_sel ^= 1;
+  track_sel ^= 1;
+  last.pending = 0; /* no law ran: nothing for pneugen_valves_applied */
+  expected_set = 0;
   fill(out, f_hat, quality, valid, c, 1, good, y);
   return 0;
 }

@@ -12,7 +12,9 @@
  * pneugen.control.board.BoardFront does (pneugen.sim.loop.PythonCounts): front_input (the
  * observer's update, the move detection, the estimator's input on y_hat), the chains, the
  * front's output (the estimate held across a move), the chains' re-arming, the controller,
- * front_commit (the configuration acting after the valve delay, the observer's prediction).
+ * front_commit (the configuration acting after the valve delay, the observer's prediction);
+ * pneugen_valves_applied tells it (and the transient law) when the valves were driven with
+ * something else than the command.
  * Without it (source = "direct") the estimator reads the measured channel.
  *
  * No malloc, no stdio, no recursion; every buffer is static and sized from the generated
@@ -74,6 +76,34 @@ int pneugen_step_counts(int32_t measured, int32_t lvdt, int32_t pressure, pneuge
  * commands is the front end's valve state (it acts PNEUGEN_FRONT_DELAY samples later).
  * Always returns 0; never writes NaN. */
 int pneugen_step(casadi_real sample, casadi_real lvdt, casadi_real p_gauge, pneugen_out_t *out);
+
+/* What the valves were driven with at the sample pneugen_step just computed, when it may not be
+ * the controller's command (out->valves): the firmware's safe valves during a fault and its
+ * recovery. Call it after every step, before the next; with the mask the step's update was made
+ * with (out->valves, or the one pneugen_valves_expected announced) it costs nothing, and not
+ * calling it leaves that update. Where `valves` is another configuration, the sample's state
+ * update is made again with it, from the state before it and the step's inputs
+ * (control/transient.py TransientLaw.step and control/board.py BoardFront.commit, their input
+ * `applied`): the front end's tracking of the acting configuration (so its observer, and the
+ * estimator's re-arming at a move) and the transient law's command state follow the valves,
+ * with the valve delay (its observer propagates under them; a move it did not command costs no
+ * token, and its gap runs from it); the paper law's state is its choice of pipe alone and
+ * stays. When control returns, the law moves from the configuration at the valves as from any
+ * other (a valid estimate, the gap, a token). The step's outputs do not change. The update
+ * again costs one more law step and front_commit; pneugen_valves_expected, where the mask is
+ * known before the step, avoids it.
+ * Returns 0; 1 for a mask that is no configuration (e.g. all shut without [valves]
+ * allow_closed, two pipes open): nothing is known of its dynamics, so the controller keeps
+ * following its own command, as without this call (the transient law's innovation test sees
+ * the mismatch if it lasts); 2 with no step to apply it to (after reset, the start-up reading,
+ * or pneugen_front_step). */
+int pneugen_valves_applied(uint32_t valves);
+
+/* The valves will be driven with `valves` at the next step whatever it commands (the firmware's
+ * recovery after a fault): that step's state update is made with it at once, as
+ * pneugen_valves_applied(valves) after it would (which then costs nothing; a different mask
+ * there still wins). Returns 0; 1 for a mask that is no configuration (then ignored). */
+int pneugen_valves_expected(uint32_t valves);
 
 #if PNEUGEN_FRONT_OBSERVER
 /* The front end alone, on a recording: the LVDT (m), the spring gauge pressure (Pa) and the

@@ -6,11 +6,17 @@
  * run: the valves stay in the safe configuration and the fault code stays set until reset.
  *
  * Each iteration: the LVDT and pressure samples -> pneugen_step_counts (front end, estimator,
- * controller) -> valves. Faults
+ * controller) -> valves -> pneugen_valves_applied (the mask driven; announced before the step
+ * with pneugen_valves_expected where it is known then: recovering, an LVDT at a rail). Faults
  * (LVDT at a rail, LVDT stuck, a non-finite output, a missed deadline) put the valves in the
- * safe configuration and count one fault per onset; the controller's command returns after
- * PNEUGEN_FW_RECOVER_SAMPLES clean samples. The watchdog is kicked once per iteration that
- * completed. */
+ * safe configuration and count one fault per onset; the controller drives the valves again
+ * after PNEUGEN_FW_RECOVER_SAMPLES clean samples. While the valves are overridden the
+ * controller is told so every iteration: the front end's observer and the estimator's re-arming
+ * follow the safe configuration (with the valve delay), and the transient law's command state
+ * is the safe configuration, so that when control returns it moves from there as from any
+ * configuration it commanded (a valid estimate, its gap and token bucket), instead of the valves
+ * jumping back to a command its observers assumed had acted all along (docs/firmware.md,
+ * "Faults and the valves"). The watchdog is kicked once per iteration that completed. */
 #include "app.h"
 
 #include <math.h>
@@ -91,6 +97,10 @@ static void run(hal_report_t *r, uint32_t start) {
    * stops the estimator's windows (a fault); a pressure there, the transient law's observer
    * skips it and the valves follow the paper law until it has recovered */
   if (mc <= 0 || mc >= LVDT_MAX) faults |= APP_FAULT_SENSOR_RANGE;
+  /* recovering, or a fault already seen: the valves stay safe whatever this step commands; the
+   * controller's update is made with them at once (else pneugen_valves_applied below makes it
+   * again: a fault found after the step) */
+  if (s.recover > 0 || faults) (void)pneugen_valves_expected(SAFE_VALVES);
   pneugen_step_counts(mc, z, pc, &o);
 #if PNEUGEN_FRONT_OBSERVER
   /* the estimator reads the observer's y_hat, which a frozen LVDT does not freeze: the LVDT's
@@ -112,6 +122,8 @@ static void run(hal_report_t *r, uint32_t start) {
   valves = (faults || s.recover > 0) ? SAFE_VALVES : o.valves;
   if (!faults && s.recover > 0) s.recover--; /* safe for exactly RECOVER clean samples */
   hal_set_valves(valves);
+  (void)pneugen_valves_applied(valves); /* the controller follows the valves (both masks are
+                                           configurations: returns 0) */
   r->f_hat = isfinite(o.f_hat) ? o.f_hat : 0.0f;
   r->quality = isfinite(o.quality) ? o.quality : 0.0f;
   r->valid = (uint8_t)(o.valid && !faults);

@@ -69,6 +69,8 @@ class CController:
         L.pneugen_sil_loop.argtypes = [C.c_int, C.c_void_p, C.c_void_p, C.c_int, _D, _D, _D, _I,
                                        _D, _D]
         L.pneugen_step_counts.argtypes = [C.c_int32, C.c_int32, C.c_int32, C.c_void_p]
+        L.pneugen_valves_applied.argtypes = [C.c_uint32]
+        L.pneugen_valves_expected.argtypes = [C.c_uint32]
         self._out = _out_type(real)()
         L.pneugen_sil_init_counts.argtypes = [C.c_int, C.c_int, C.c_int, C.POINTER(C.c_double),
                                               C.POINTER(C.c_double)]
@@ -143,6 +145,15 @@ class CController:
         self.lib.pneugen_step_counts(int(counts[0]), int(counts[1]), int(counts[2]),
                                      C.byref(o))
         return o.valves, o.f_hat, bool(o.valid), bool(o.healthy)
+
+    def valves_applied(self, mask: int) -> int:
+        """The valves were driven with `mask` at the last step (`pneugen_valves_applied`: 0, 1
+        for a mask that is no configuration, 2 with no step before)."""
+        return self.lib.pneugen_valves_applied(int(mask))
+
+    def valves_expected(self, mask: int) -> int:
+        """The next step's valves, known before it (`pneugen_valves_expected`)."""
+        return self.lib.pneugen_valves_expected(int(mask))
 
     def start(self) -> None:
         """Power-on: reset, then the start-up reading of the rig at rest (as the firmware)."""

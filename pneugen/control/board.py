@@ -5,7 +5,9 @@ Per sample: the base-motion observer's measurement update (`control.observer`) g
 windowed estimator, re-armed at valve moves (`estimators.excitation.MoveAwareEstimator`), turns
 it into (f_hat, valid); the law decides (it may use the same observer update: `shared`); the
 observer is propagated under the configuration acting at the valves, which the front end tracks
-from its own commands and the valve delay (a command acts `delay` samples after it is issued).
+from the configurations at the valves and the valve delay (a command acts `delay` samples after
+it is issued): the law's commands, or what the firmware drove instead (`commit`'s `applied`: the
+safe valves during a fault and its recovery).
 
 State: [estimator, observer, cmd, prev, since] (SX or numbers).
 """
@@ -20,7 +22,7 @@ from ..estimators.excitation import EXTRA, MoveAwareEstimator
 from ..estimators.windowed import CasadiOps
 from ..model.rigfile import Rig
 from .observer import BaseMotionObserver
-from .transient import _sel
+from .transient import _sel, applied_config
 
 BIG = 1e9
 
@@ -29,8 +31,11 @@ class BoardFront:
     """Observer + re-armed estimator + the acting configuration, for one law's configurations."""
 
     def __init__(self, design_rig: Rig, restrictions, safe: int, cfg: EstimatorConfig,
-                 delay: int):
+                 delay: int, valves=None):
+        """valves: the valve mask of each configuration (`laws.LoopLaw.valves`), which `commit`
+        reads an applied mask against (None: `commit` takes no applied mask)."""
         self.observer = BaseMotionObserver(design_rig, restrictions, cfg, cfg.sample_rate, safe)
+        self.valves = None if valves is None else [int(v) for v in valves]
         self.est = MoveAwareEstimator(cfg, safe)
         self.cfg = self.est.cfg
         self.safe = float(safe)
@@ -71,22 +76,35 @@ class BoardFront:
         """The observer update, for a law that shares the observer."""
         return context[0]
 
-    def commit(self, S, context, config):
-        """The next state, once the law has commanded `config` (SX)."""
+    def commit(self, S, context, config, applied=-1.0):
+        """The next state, once the law has commanded `config` (SX) and the valves were driven
+        with the mask `applied` (default -1: the command; a mask that is no configuration of
+        `valves` leaves the command)."""
         upd, es_next = context
         n = self._ne + self._no
-        track, acting = self._track([S[n], S[n + 1], S[n + 2]], config, self.delay)
+        track, acting = self._track([S[n], S[n + 1], S[n + 2]], config, self.delay,
+                                    self._applied(applied))
         return ca.vertcat(*es_next, self.observer.predict(upd, acting), *track)
 
+    def _applied(self, mask):
+        """The configuration index of an applied valve mask, -1 for none."""
+        if self.valves is None:
+            if isinstance(mask, (int, float)) and mask == -1.0:
+                return -1.0
+            raise ValueError("BoardFront built without the configurations' valves: no applied mask")
+        return applied_config(mask, self.valves)
+
     @staticmethod
-    def _track(T, config, delay):
+    def _track(T, config, delay, applied=-1.0):
         """([cmd, prev, since] next, the configuration acting over the next sample): a command
-        acts `delay` samples after it is issued."""
+        acts `delay` samples after it is issued. applied: the configuration at the valves when
+        it is not the command (>= 0), which then replaces it."""
         cmd, prev, since = T
-        moved = config != cmd
+        at = ca.if_else(applied >= 0.0, applied, config)
+        moved = at != cmd
         prev_n = ca.if_else(moved, cmd, prev)
         since_n = ca.if_else(moved, 0.0, ca.fmin(since + 1.0, BIG))
-        return [config, prev_n, since_n], ca.if_else(since_n >= delay, config, prev_n)
+        return [at, prev_n, since_n], ca.if_else(since_n >= delay, at, prev_n)
 
     def replay_function(self, ref) -> ca.Function:
         """One sample of a recording: (state, lvdt (m), p_s gauge (Pa), configuration acting
@@ -114,7 +132,9 @@ class BoardFront:
     # `MoveAwareEstimator.post`), the chains' re-arming while settling, the law, front_commit
     # (the tracking of the acting configuration and the observer's prediction): the order of
     # `_sense` and `commit`. The observer's update passes between them (and to a law that
-    # shares it) as one vector, `pack_update`.
+    # shares it) as one vector, `pack_update`. front_commit takes the valve mask driven at the
+    # sample (`applied`, -1: the command); the C API runs it again from the same inputs when
+    # the firmware reports another mask (pneugen_valves_applied).
 
     def update_layout(self) -> list[tuple]:
         """The shape of each part of the observer's update, as `pack_update` stores it:
@@ -197,12 +217,12 @@ class BoardFront:
             ["w", "wf", "wq", "w0", "f0", "L0", "glob", "extra"],
             ["glob_next", "extra_next", *west.output_names])
         u, T = ca.SX.sym("update", self.update_size), ca.SX.sym("track", 3)
-        c, delay = ca.SX.sym("config"), ca.SX.sym("delay")
-        track, acting = self._track([T[0], T[1], T[2]], c, delay)
+        c, delay, a = ca.SX.sym("config"), ca.SX.sym("delay"), ca.SX.sym("applied")
+        track, acting = self._track([T[0], T[1], T[2]], c, delay, self._applied(a))
         out["front_commit"] = ca.Function(
-            f"{prefix}front_commit", [u, T, c, delay],
+            f"{prefix}front_commit", [u, T, c, delay, a],
             [self.observer.predict(self.unpack_update(u), acting), ca.vertcat(*track)],
-            ["update", "track", "config", "delay"], ["obs_next", "track_next"])
+            ["update", "track", "config", "delay", "applied"], ["obs_next", "track_next"])
         return out
 
     def initial_parts(self) -> dict[str, list[float]]:

@@ -27,8 +27,10 @@ class LoopLaw:
     valves: list  # per configuration
     restrictions: list
     safe: int
-    step: object  # (state, f, valid, x_meas, p_meas[, shared]) -> (state_next, config, healthy)
-    # (SX); shared: the base-motion observer's update, when it runs (`control.observer`)
+    step: object  # (state, f, valid, x_meas, p_meas[, shared, applied]) -> (state_next, config,
+    # healthy) (SX); shared: the base-motion observer's update, when it runs
+    # (`control.observer`); applied: the valve mask driven at the sample (-1: the command; the
+    # transient law's command state follows it, the paper law's state is its choice alone)
 
 
 @functools.lru_cache(maxsize=32)
@@ -69,17 +71,20 @@ def layout(rig: Rig, law: str | None = None) -> tuple[list[float], list[int], in
 def step_function(rig: Rig, name: str, front=None) -> ca.Function:
     """The law's step as the C is generated from it (paper law: mod2 an input). front: the
     board's front end (`control.board.BoardFront`) when the C runs it; a transient law with
-    `shared_observer` then takes its packed observer update as one more input, "update"."""
+    `shared_observer` then takes its packed observer update as one more input, "update". The
+    transient law's last input is "applied", the valve mask driven at the sample
+    (`TransientLaw.step`)."""
     lw = law_of(rig)
     if not isinstance(lw, TransientLaw):
         return lw.step_function(name, runtime_coefficients=True)
     if front is None or not shares_observer(rig, front):
-        return lw.step_function(name)
-    f = lw.step_function(name)  # the same inputs, and the update
+        return lw.step_function(name, applied=True)
+    f = lw.step_function(name)  # the same inputs, the update, then the applied mask
     ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    u = ca.SX.sym("update", front.update_size)
-    outs = ca.cse(list(lw.step(*ins, shared=front.unpack_update(u))))
-    return ca.Function(name, [*ins, u], outs, [*f.name_in(), "update"], f.name_out())
+    u, a = ca.SX.sym("update", front.update_size), ca.SX.sym("applied")
+    outs = ca.cse(list(lw.step(*ins, shared=front.unpack_update(u), applied=a)))
+    return ca.Function(name, [*ins, u, a], outs, [*f.name_in(), "update", "applied"],
+                       f.name_out())
 
 
 def shares_observer(rig: Rig, front) -> bool:
@@ -100,7 +105,7 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
     if isinstance(lw, SwitchingController):
         ctl = law_of(rig, sample_rate, law, cfg)  # the paper law: the controller's own mass
 
-        def step(cs, f, v, xm, pm, shared=None):
+        def step(cs, f, v, xm, pm, shared=None, applied=-1.0):
             new, pipe = ctl.step([cs[0], cs[1]], f, v, CasadiOps)
             return ca.vertcat(*new), pipe, 1.0
 
@@ -110,9 +115,10 @@ def loop_law(rig: Rig, sample_rate: float, law: str | None = None,
     ref = reference if reference is not None else (0.0, rig.static_gauge_pressure)
     mod2 = ca.DM(switching(rig, sample_rate, cfg).coefficient_vector())
 
-    def step_t(cs, f, v, xm, pm, shared=None):
+    def step_t(cs, f, v, xm, pm, shared=None, applied=-1.0):
         use = shared if cfg.shared_observer else None
-        st, c, diag = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0, use)
+        st, c, diag = tl.step(cs, f, v, xm, pm, ca.DM(list(ref)), mod2, 1.0, shared=use,
+                              applied=applied)
         return st, c, diag[0]
 
     return LoopLaw("transient", tl.initial_state(), [c.valves for c in tl.d.configs],

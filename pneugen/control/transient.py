@@ -238,6 +238,16 @@ class StateLayout:
 LAYOUT = StateLayout()
 
 
+def applied_config(mask, valves):
+    """The configuration whose valve mask is `mask` (SX or a number), or -1: `mask` is none of
+    `valves` (e.g. -1: nothing reported, or all shut without `[valves] allow_closed`). What the
+    law and the board front end follow as the configuration at the valves (`step`'s `applied`)."""
+    out = -1.0
+    for k in range(len(valves) - 1, -1, -1):
+        out = ca.if_else(mask == float(valves[k]), float(k), out)
+    return out
+
+
 def _sel(idx, values):
     """values[idx] for a symbolic integer idx (if_else chain; values: numbers or SX of one
     shape)."""
@@ -335,13 +345,18 @@ class TransientLaw:
         return st
 
     # ------------------------------------------------------------------------------- the step
-    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready, shared=None):
+    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready, shared=None,
+             applied=-1.0):
         """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
         shared: the base-motion observer's update (`observer.BaseMotionObserver.update`): the
         law then uses its state (xi, and w = (y, ydot / omega) from its y, ydot) and innovation
         instead of running its own filter (whose entries of X are then carried unchanged).
-        Returns (state_next, configuration index, diagnostics (healthy, nis, J_stay))."""
+        applied: the valve mask driven at this sample when it is not the law's command (the
+        firmware's safe valves during a fault): the command state then follows it (`_gate`);
+        a mask that is no configuration (-1: the default) leaves the law's own command.
+        Returns (state_next, configuration index commanded, diagnostics (healthy, nis,
+        J_stay)); the command does not depend on `applied`, the next state does."""
         z, Pm, g = self._unpack(X)
         omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
         zu, Pu, nis_f, healthy_for, healthy = self._update(z, Pm, g, x_meas, p_meas, ref,
@@ -351,12 +366,11 @@ class TransientLaw:
                                       CasadiOps, [mod2[i] for i in range(mod2.numel())])
         c1, s1, Pis = self._forced(omega)
         want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega)
-        cmd_n, prev_n, since_n, tokens_n, applied = self._gate(g, want, target, valid, ready,
-                                                               healthy)
-        zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied) if shared is None else (z, Pm)
-        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, cmd_n, prev_n,
-                                since_n, tokens_n, nis_f, healthy_for)
-        return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+        command, track, acting = self._gate(g, want, target, valid, ready, healthy, applied)
+        zp, Pp = self._predict(zu, Pu, Pis, c1, s1, acting) if shared is None else (z, Pm)
+        state_next = ca.vertcat(zp, *[Pp[i, j] for i, j in _tri_index()], *pst, *track, nis_f,
+                                healthy_for)
+        return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
     def _unpack(self, X):
         """(observer state z, its covariance P, the named scalars) of the law's state."""
@@ -463,9 +477,12 @@ class TransientLaw:
                                        best, cmd))
         return ca.if_else(healthy, want_t, target), J_stay
 
-    def _gate(self, g, want, target, valid, ready, healthy):
-        """Whether the move happens (gap, token bucket, a valid estimate), and the command
-        state after it; `applied`: the configuration acting at the valves."""
+    def _gate(self, g, want, target, valid, ready, healthy, applied=-1.0):
+        """(the command, [cmd, prev, since, tokens] next, the configuration acting over the next
+        sample): whether the move happens (gap, token bucket, a valid estimate). The command
+        state follows the configuration at the valves: the command, or `applied` (a valve mask)
+        where that is a configuration; a move there that the law did not command (an override)
+        costs no token, and the gap runs from it."""
         d = self.d
         cmd, since = g["cmd"], g["since"]
         tokens = ca.fmin(g["tokens"] + d.token_rate, d.burst)
@@ -480,12 +497,15 @@ class TransientLaw:
                           ca.logic_and(free, ca.logic_or(ca.logic_and(valid > 0.5, ready > 0.5),
                                                          shut)))
         switch = ca.logic_and(gate, want != cmd)
-        cmd_n = ca.if_else(switch, want, cmd)
-        prev_n = ca.if_else(switch, cmd, g["prev"])
-        since_n = ca.if_else(switch, 0.0, ca.fmin(since + 1.0, 1e9))
-        tokens_n = ca.if_else(switch, tokens - 1.0, tokens)
-        applied = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
-        return cmd_n, prev_n, since_n, tokens_n, applied
+        command = ca.if_else(switch, want, cmd)
+        a = applied_config(applied, [c.valves for c in d.configs])
+        cmd_n = ca.if_else(a >= 0.0, a, command)  # at the valves (= command unless overridden)
+        moved = cmd_n != cmd
+        prev_n = ca.if_else(moved, cmd, g["prev"])
+        since_n = ca.if_else(moved, 0.0, ca.fmin(since + 1.0, 1e9))
+        tokens_n = ca.if_else(ca.logic_and(switch, cmd_n == want), tokens - 1.0, tokens)
+        acting = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
+        return command, [cmd_n, prev_n, since_n, tokens_n], acting
 
     def _predict(self, zu, Pu, Pis, c1, s1, applied):
         """4. observer prediction to the next sample under the configuration that acts."""
@@ -499,17 +519,22 @@ class TransientLaw:
         Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd))
         return zp, Pp
 
-    def step_function(self, name: str = "pneugen_transient_step") -> ca.Function:
-        """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready) -> (state_next, config,
-        diag) as a CasADi SX Function."""
+    def step_function(self, name: str = "pneugen_transient_step", applied: bool = False
+                      ) -> ca.Function:
+        """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready[, applied]) ->
+        (state_next, config, diag) as a CasADi SX Function; applied: the valve mask at the
+        valves is the last input (`step`; what the C is generated with)."""
         X = ca.SX.sym("state", self.layout.size)
         f, v, xm, pm, rd = (ca.SX.sym(n) for n in ("f_hat", "valid", "x_meas", "p_meas", "ready"))
         ref = ca.SX.sym("ref", 2)
         m = ca.SX.sym("mod2", len(self.paper.coefficient_vector()))
-        outs = ca.cse(list(self.step(X, f, v, xm, pm, ref, m, rd)))  # common subexpressions
-        return ca.Function(name, [X, f, v, xm, pm, ref, m, rd], outs,
-                           ["state", "f_hat", "valid", "x_meas", "p_meas", "ref", "mod2", "ready"],
-                           ["state_next", "config", "diag"])
+        ins, names = [X, f, v, xm, pm, ref, m, rd], ["state", "f_hat", "valid", "x_meas",
+                                                     "p_meas", "ref", "mod2", "ready"]
+        a = ca.SX.sym("applied") if applied else -1.0
+        outs = ca.cse(list(self.step(*ins, applied=a)))  # common subexpressions
+        if applied:
+            ins, names = ins + [a], names + ["applied"]
+        return ca.Function(name, ins, outs, names, ["state_next", "config", "diag"])
 
     def restrictions(self) -> np.ndarray:
         return np.array([c.C_r for c in self.d.configs])

@@ -117,6 +117,33 @@ def exogenous(ex) -> np.ndarray:
 REC = ("x", "v", "p_s", "p_r", "C_r", "mask", "f_hat", "valid", "healthy")
 
 
+@dataclass
+class Overridden:
+    """A controller of `run_loop` whose valves are driven to `mask` at the samples in `at`, as
+    the firmware drives the safe valves during a fault and its recovery (firmware/src/app.c),
+    the faults aside. As app.c, it tells the controller every sample which mask it drove
+    (`valves_applied`) and, on a sample that follows an overridden one (app.c: recovering),
+    announces the mask before the step (`valves_expected`); report=False: neither (the firmware
+    before pneugen_valves_applied)."""
+
+    controller: object
+    at: object  # sample indices (a range, a set)
+    mask: int
+    report: bool = True
+    k: int = 0
+
+    def step(self, counts):
+        over = self.k in self.at
+        if self.report and over and self.k - 1 in self.at:
+            self.controller.valves_expected(self.mask)
+        cmd, f_hat, valid, healthy = self.controller.step(counts)
+        driven = self.mask if over else cmd
+        if self.report:
+            self.controller.valves_applied(driven)
+        self.k += 1
+        return driven, f_hat, valid, healthy
+
+
 def run_loop(hs: Harness, controller, ex, safe_mask: int, stop=None) -> np.ndarray:
     """The generic closed loop, one sample at a time: h -> sense -> counts -> controller.step
     -> valve mask -> advance -> h_next, for any controller with `step(counts) -> (mask, f_hat,

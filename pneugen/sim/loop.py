@@ -127,15 +127,18 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
                       front: BoardFront | None = None, reference=(0.0, 0.0)
                       ) -> tuple[ca.Function, int]:
     """The Python controller behind the counts interface: (state, counts [measured, LVDT,
-    pressure], f_true) -> (state_next, [valve mask, f_hat, valid, configuration, healthy]).
-    Counts -> SI is `model.sensors.Adc.to_si` (the C API's constants come from it too).
-    front: the board's front end (`control.board`: the estimate from the base-motion observer
-    on the LVDT and the pressure, against the start-up `reference`) instead of `est` on the
-    measured channel."""
+    pressure], f_true, applied) -> (state_next, [valve mask, f_hat, valid, configuration,
+    healthy]). Counts -> SI is `model.sensors.Adc.to_si` (the C API's constants come from it
+    too). front: the board's front end (`control.board`: the estimate from the base-motion
+    observer on the LVDT and the pressure, against the start-up `reference`) instead of `est`
+    on the measured channel. applied: the valve mask driven at this sample (-1: the command, as
+    the mask out; the firmware's safe valves during a fault): the front end's configuration
+    tracking and the transient law's command state follow it; the outputs do not depend on it
+    (the C API: pneugen_valves_applied)."""
     ne, nc = (front.size if front is not None else est.layout.size), len(law.state0)
     X = ca.SX.sym("ctl", ne + nc)
     q = ca.SX.sym("counts", 3)
-    ftrue = ca.SX.sym("f_true")
+    ftrue, applied = ca.SX.sym("f_true"), ca.SX.sym("applied")
     sens = rig.file.sensors
     la, pa = lvdt_adc(sens), pressure_adc(sens)
     m, lvdt = la.to_si(q[0], ca.if_else), la.to_si(q[1], ca.if_else)
@@ -151,11 +154,13 @@ def python_controller(rig: Rig, est: WindowedEstimator, law: LoopLaw, oracle: bo
         f_in, v_in = ftrue, ca.if_else(ftrue > 0.0, 1.0, 0.0)
     else:
         f_in, v_in = f_hat, valid
-    cs_next, config, healthy = law.step(X[ne:], f_in, v_in, lvdt, p_meas, shared)
+    cs_next, config, healthy = law.step(X[ne:], f_in, v_in, lvdt, p_meas, shared, applied)
     out = ca.vertcat(config_masks(law, config), f_hat, valid, config, healthy)
-    fr_next = ca.vertcat(*es_next) if front is None else front.commit(X[:ne], ctx, config)
-    f = ca.Function("pneugen_python_controller", [X, q, ftrue], [ca.vertcat(fr_next, cs_next), out],
-                    ["state", "counts", "f_true"], ["state_next", "out"])
+    fr_next = (ca.vertcat(*es_next) if front is None
+               else front.commit(X[:ne], ctx, config, applied))
+    f = ca.Function("pneugen_python_controller", [X, q, ftrue, applied],
+                    [ca.vertcat(fr_next, cs_next), out],
+                    ["state", "counts", "f_true", "applied"], ["state_next", "out"])
     return f, ne + nc
 
 
@@ -177,12 +182,16 @@ def board_front(design_rig: Rig, law: LoopLaw, measured: str | None) -> BoardFro
     if measured != "response" or design_rig.file.estimator.source != "observer":
         return None
     return BoardFront(design_rig, law.restrictions, law.safe, design_rig.file.estimator,
-                      Timing.of(design_rig).valve_delay)
+                      Timing.of(design_rig).valve_delay, law.valves)
 
 
 class PythonCounts:
     """The Python controller (`python_controller`) one sample at a time: the controller
-    interface of `sim.harness.run_loop`, step(counts) -> (mask, f_hat, valid, healthy)."""
+    interface of `sim.harness.run_loop`, step(counts) -> (mask, f_hat, valid, healthy), and as
+    the C API: valves_applied(mask), the valves were driven with another mask at that sample
+    (the sample's state update again, from the same inputs: pneugen_valves_applied), and
+    valves_expected(mask), the next sample's update made with it at once
+    (pneugen_valves_expected)."""
 
     def __init__(self, rig: Rig, oracle: bool = False, controller_rig: Rig | None = None,
                  law: str | None = None, design_rig: Rig | None = None,
@@ -196,16 +205,43 @@ class PythonCounts:
         self.f, self.size = python_controller(rig, self.est, self.law, oracle, self.front, ref)
         self.state = self.initial_state()
         self.f_true = math.nan
+        self._expected = None
+        self._last = None  # [state before, counts, f_true, command mask, mask the update used]
 
     def initial_state(self) -> np.ndarray:
         est = self.est if self.front is None else self.front
         return np.concatenate([est.initial_state(), self.law.state0])
 
     def step(self, counts) -> tuple[int, float, bool, float]:
-        st, out = self.f(self.state, counts, self.f_true)
+        before, a = self.state, self._expected
+        st, out = self.f(before, counts, self.f_true, -1.0 if a is None else float(a))
         self.state = np.array(st).ravel()
         o = np.array(out).ravel()
+        self._last = [before, np.array(counts, float), self.f_true, int(o[0]),
+                      int(o[0]) if a is None else a]
+        self._expected = None
         return int(o[0]), float(o[1]), bool(o[2] > 0.5), float(o[4])
+
+    def valves_applied(self, mask: int) -> int:
+        """The valves were driven with `mask` at the last step: where the update was made with
+        another configuration, it is made again with this one (0; 1: `mask` is no
+        configuration, the command stands; 2: no step yet)."""
+        known = int(mask) in self.law.valves
+        if self._last is None:
+            return 2 if known else 1
+        before, counts, f_true, cmd, used = self._last
+        at = int(mask) if known else cmd
+        if at != used:
+            self.state = np.array(self.f(before, counts, f_true, float(at))[0]).ravel()
+            self._last[4] = at
+        return 0 if known else 1
+
+    def valves_expected(self, mask: int) -> int:
+        """The next step's valves, known before it (0; 1: no configuration, ignored)."""
+        if int(mask) not in self.law.valves:
+            return 1
+        self._expected = int(mask)
+        return 0
 
 
 def closed_loop_step(hs: Harness, ctl: ca.Function, nctl: int, law: LoopLaw
@@ -223,7 +259,7 @@ def closed_loop_step(hs: Harness, ctl: ca.Function, nctl: int, law: LoopLaw
     u = [ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1", "n", "f_true")]
     h, cs, exo = X[:nh], X[nh:], ca.vertcat(*u[:5])
     counts = hs.sense(h, exo)
-    cs_next, out = ctl(cs, counts, u[5])
+    cs_next, out = ctl(cs, counts, u[5], -1.0)  # the valves follow the command
     h_next, diag = hs.advance(h, exo, out[0])
     f = ca.Function("pneugen_loop_step", [X, *u],
                     [ca.vertcat(h_next, cs_next), ca.vertcat(h[0:4], diag, out[1], out[2], out[4])],
