@@ -33,7 +33,10 @@ MODES = ("passive:*", "passive:optimal", "adaptive:paper", "adaptive:transient",
 # issue 13's targets on the board (estimator-driven, measured on the response): which kind of
 # target each scenario has
 BOARD_KINDS = {"fig8": "piecewise", "fig9": "chirp", "chirp_down": "chirp", "fig10a": "passive",
-               "fig10b": "passive"}
+               "fig10b": "passive", "pw_near": "piecewise", "pw_far": "piecewise",
+               "up_fast": "chirp", "down_slow": "chirp"}
+# the board's further cases (`pneugen bench laws` only; the report runs SCENARIOS)
+BOARD_EXTRA = ("pw_near", "pw_far", "up_fast", "down_slow")
 DELAYS_MS = (1, 2, 5, 10, 20, 30)
 PLANT_DELAYS_MS = (0, 5, 10, 15, 20, 30)  # the plant's, the controller built for the file's
 
@@ -263,7 +266,7 @@ def run(rig: Rig, out_dir: Path, sweep: bool = True) -> dict:
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows = compare(rig)
+    rows = compare(rig, SCENARIOS + BOARD_EXTRA)
     sw = valve_sweep(rig) if sweep else []
     mm = mismatch_sweep(rig) if sweep else []
     text = ["# Valve laws against the passive pipes and C_r,opt", "",
