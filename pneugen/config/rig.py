@@ -128,8 +128,15 @@ class PipeTable:
     valve_b: float = param("", in_range(0.05, 0.95), default=0.35,
                            doc="ISO 6358 critical pressure ratio b")
     valve_m: float = param("", in_range(0.2, 1.0), default=0.5, doc="ISO 6358 subsonic index m")
+    inertance: bool = param("", default=False,
+                            doc="air-column inertance I = rho L / A (valve+pipe only): the tube's "
+                                "mass flow and the pressure of its volume A L become states "
+                                "(false: quasi-steady, today's numbers); docs/model.md")
 
     def check(self) -> str | None:
+        if self.inertance and self.flow != "valve+pipe":
+            return (f"pipe {self.name!r}: inertance = true needs flow = \"valve+pipe\" (the "
+                    f"valve in series closes the air column; got flow = {self.flow!r})")
         if self.flow != "laminar":
             return self._check_physical()
         given = (self.restriction is not None, self.diameter is not None, self.length is not None)

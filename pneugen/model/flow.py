@@ -28,7 +28,27 @@ x = X_LINEAR (the "laminar region" of the standard's Annex), u^m above.
 Valve + pipe ("valve+pipe"): valve from side 1 to an intermediate pressure p_m, pipe from p_m to
 side 2; p_m solves mdot_valve(p_1, p_m) = mdot_pipe(p_m, p_2) (Newton, started from the
 split of the small-signal conductances). Smooth |a| = sqrt(a^2 + d^2) - d etc. keep every law
-C-infinity, also at p_1 = p_2 (the static state).
+C-infinity, also at p_1 = p_2 (the static state). The derivatives of the Newton-solved laws
+(`*_mass_flow(..., grad=True)`) come from the implicit function theorem at the converged root
+(dG/dp = -F_p/F_G), not from differentiating the unrolled iterations: the same values, a small
+fraction of the operations (the plant's SDIRK3 Newton matrix, `model.plant.physical_plant_jacobian`).
+
+Air-column inertance (`inertance = true` on a "valve+pipe" line): the tube's air column is a
+mass, I = rho L / A (1.4e6 kg/m^4 for the narrow line, resonating with the spring near 3.4 Hz).
+Its mass flow mdot (pipe inlet -> spring) becomes a state, and so does the pressure p_m between
+valve and tube, the tube's own volume V_m = A L lumped at the valve end (Simscape Fluids
+Pipe (G) with fluid inertia, Modelica.Fluid's DynamicPipe with momentum dynamics: a volume node
+and a flow element):
+
+    (L/A) dmdot/dt = F(G; p_m, p_2) / (p_m + p_2)        (`pipe_momentum`)
+    (V_m/(R T)) dp_m/dt = w mdot_valve(p_1, p_m) - mdot   (isothermal, the tube's wall)
+
+F the pipe law's residual above (friction, entry/exit losses, the expansion term, choking): in
+steady flow F = 0, the pipe law; for small signals (L/A) dmdot/dt = dp - R_p mdot, i.e.
+I dQ/dt = dp - dp_friction(Q) with Q = mdot/rho. The valve (opening w) stays quasi-steady and
+explicit, so nothing is solved by Newton. A closing valve (w -> 0) leaves the column between the
+tube's volume and the spring: it rings at sqrt(1/(I C_m)) and its flow decays to zero through the
+tube's friction (bounded: the node and the column are a passive network).
 """
 
 from __future__ import annotations
@@ -56,6 +76,7 @@ NEWTON_SERIES = 8
 G, D2, lnr, RT, mu, D, L, rough, K = sp.symbols("G D2 lnr RT mu D L rough K", real=True)
 Re, r = sp.symbols("Re r", positive=True)
 p1, p2, pm, C, b, m, eps = sp.symbols("p1 p2 p_m C b m eps", positive=True)
+mdot = sp.Symbol("mdot", real=True)
 
 
 def smooth_abs(a, d):
@@ -134,6 +155,13 @@ def series_residual():
     return pipe_residual_pressures(pm, p2, g)
 
 
+def pipe_momentum():
+    """d mdot/dt of the tube's air column (module doc): (A/L) F(G; p_1, p_2)/(p_1 + p_2),
+    G = mdot/A, mdot the symbol `mdot` (kg/s, inlet -> outlet)."""
+    area = sp.pi * D**2 / 4
+    return area / L * pipe_residual_pressures(p1, p2, mdot / area) / (p1 + p2)
+
+
 def linear_eps(b_value: float) -> float:
     """eps: the bracket u at x = X_LINEAR, where the valve law turns linear."""
     s = (1 - X_LINEAR) / (1 - b_value)
@@ -147,21 +175,27 @@ _VALVE = (C, b, m, eps)
 
 @functools.cache
 def _fns():
-    """CasADi Functions of the sympy laws and their Newton derivatives (built once)."""
-    syms = {s: ca.SX.sym(s.name) for s in (G, p1, p2, pm) + _GEO + _VALVE}
+    """CasADi Functions of the sympy laws and their derivatives (built once): each returns the
+    law and its derivatives with respect to the Newton unknown (first argument) and p1, p2."""
+    syms = {s: ca.SX.sym(s.name) for s in (G, p1, p2, pm, mdot) + _GEO + _VALVE}
 
     def fn(name, args, expr, wrt):
-        out = [sympy_to_casadi(e, syms) for e in (expr, sp.diff(expr, wrt))]
+        """expr, d expr/d wrt[0] (sympy, the Newton step), d expr/d wrt[1:] (CasADi's AD of
+        the same expression: the implicit-function derivatives, cheap to derive)."""
+        out = [sympy_to_casadi(e, syms) for e in (expr, *(sp.diff(expr, v) for v in wrt[:1]))]
+        out += [ca.gradient(out[0], syms[v]) for v in wrt[1:]]
         return ca.Function(name, [syms[a] for a in args], out)
 
-    return (fn("pipe_F", (G, p1, p2) + _GEO, pipe_residual_pressures(), G),
-            fn("series_R", (pm, p1, p2) + _GEO + _VALVE, series_residual(), pm),
-            fn("valve_mdot", (p1, p2, RT) + _VALVE, valve_mass_flow(), p1))
+    return (fn("pipe_F", (G, p1, p2) + _GEO, pipe_residual_pressures(), (G, p1, p2)),
+            fn("series_R", (pm, p1, p2) + _GEO + _VALVE, series_residual(), (pm, p1, p2)),
+            fn("valve_mdot", (p1, p2, RT) + _VALVE, valve_mass_flow(), (p1, p2)),
+            fn("pipe_dmdot", (mdot, p1, p2) + _GEO, pipe_momentum(), ()))
 
 
-def pipe_mass_flow(pa, pb, RTv, geo):
+def pipe_mass_flow(pa, pb, RTv, geo, grad: bool = False):
     """mdot (kg/s) from pa to pb through a pipe, geo = (mu, D, L, roughness, K_in + K_out).
-    Newton on G from the closed-form root of the laminar + quadratic law."""
+    Newton on G from the closed-form root of the laminar + quadratic law. grad: also
+    (d mdot/d pa, d mdot/d pb) by the implicit function theorem at the root."""
     Fn = _fns()[0]
     mu_, D_, L_, e_, K_ = geo
     a = RTv * 64 * mu_ * L_ / D_**2
@@ -169,9 +203,13 @@ def pipe_mass_flow(pa, pb, RTv, geo):
     d2 = pa**2 - pb**2
     g = 2 * d2 / (a + ca.sqrt(a**2 + 4 * q * ca.sqrt(d2**2 + 1.0)))
     for _ in range(NEWTON_PIPE):
-        f, df = Fn(g, pa, pb, RTv, mu_, D_, L_, e_, K_)
+        f, df, _, _ = Fn(g, pa, pb, RTv, mu_, D_, L_, e_, K_)
         g = g - f / df
-    return g * math.pi * D_**2 / 4
+    area = math.pi * D_**2 / 4
+    if not grad:
+        return g * area
+    _, dg, da, db = Fn(g, pa, pb, RTv, mu_, D_, L_, e_, K_)
+    return g * area, -area * da / dg, -area * db / dg
 
 
 def valve_mass_flow_ca(pa, pb, RTv, valve):
@@ -180,9 +218,16 @@ def valve_mass_flow_ca(pa, pb, RTv, valve):
     return _fns()[2](pa, pb, RTv, Cv, bv, mv, linear_eps(bv))[0]
 
 
-def series_mass_flow(pa, pb, RTv, geo, valve):
+def valve_mass_flow_grad(pa, pb, RTv, valve):
+    """(mdot, d mdot/d pa, d mdot/d pb) of the ISO 6358 valve (explicit, sympy derivatives)."""
+    Cv, bv, mv = valve
+    return tuple(_fns()[2](pa, pb, RTv, Cv, bv, mv, linear_eps(bv)))
+
+
+def series_mass_flow(pa, pb, RTv, geo, valve, grad: bool = False):
     """mdot from pa through the valve to p_m, then the pipe to pb (Newton on p_m, started from
-    the split of the small-signal conductances, kept inside [min, max] of pa, pb)."""
+    the split of the small-signal conductances, kept inside [min, max] of pa, pb). grad: also
+    (d mdot/d pa, d mdot/d pb), dp_m/dp = -R_p/R_pm at the root (implicit function theorem)."""
     Cv, bv, mv = valve
     mu_, D_, L_, e_, K_ = geo
     e = linear_eps(bv)
@@ -193,15 +238,29 @@ def series_mass_flow(pa, pb, RTv, geo, valve):
     lo, hi = ca.fmin(pa, pb), ca.fmax(pa, pb)
     R = _fns()[1]
     for _ in range(NEWTON_SERIES):
-        rr, dr = R(p, pa, pb, RTv, mu_, D_, L_, e_, K_, Cv, bv, mv, e)
+        rr, dr, _, _ = R(p, pa, pb, RTv, mu_, D_, L_, e_, K_, Cv, bv, mv, e)
         p = ca.fmin(ca.fmax(p - rr / dr, lo), hi)
-    return valve_mass_flow_ca(pa, p, RTv, valve)
+    if not grad:
+        return valve_mass_flow_ca(pa, p, RTv, valve)
+    _, r_m, r_a, r_b = R(p, pa, pb, RTv, mu_, D_, L_, e_, K_, Cv, bv, mv, e)
+    q, v_a, v_m = valve_mass_flow_grad(pa, p, RTv, valve)
+    return q, v_a - v_m * r_a / r_m, -v_m * r_b / r_m
+
+
+def inertive_rhs(pa, pb, state, opening, RTv, geo, valve, volume):
+    """A "valve+pipe" line with air-column inertance (module doc): state = (mdot, p_m);
+    -> (mdot into side b, valve mass flow out of side a, d state/dt)."""
+    md, p_m = state[0], state[1]
+    q_v = opening * valve_mass_flow_ca(pa, p_m, RTv, valve)
+    acc = _fns()[3](md, p_m, pb, RTv, *geo)[0]
+    return md, q_v, ca.vertcat(acc, RTv / volume * (q_v - md))
 
 
 # ------------------------------------------------------------------------ one pipe of a rig file
 @dataclass(frozen=True)
 class Connection:
-    """A [[pipe]] with a physical law: flow = "pipe" | "valve" | "valve+pipe" (SI units)."""
+    """A [[pipe]] with a physical law: flow = "pipe" | "valve" | "valve+pipe" (SI units);
+    inertance: the tube's air column as a state (only "valve+pipe", module doc)."""
 
     law: str
     diameter: float  # m
@@ -212,17 +271,31 @@ class Connection:
     valve_C: float | None = None  # m^3/(s Pa)
     valve_b: float = 0.35
     valve_m: float = 0.5
+    inertance: bool = False
 
     def geometry(self, mu_value: float) -> tuple:
         return (mu_value, self.diameter, self.length, self.roughness, self.K_in + self.K_out)
 
-    def mass_flow(self, pa, pb, RTv, mu_value: float):
-        """mdot (kg/s) from pa to pb (absolute pressures, CasADi expressions)."""
+    @property
+    def volume(self):
+        """V_m = A L: the tube's volume, the node of an inertive line (m^3)."""
+        return math.pi * self.diameter**2 / 4 * self.length
+
+    def mass_flow(self, pa, pb, RTv, mu_value: float, grad: bool = False):
+        """mdot (kg/s) from pa to pb (absolute pressures, CasADi expressions); grad: the tuple
+        (mdot, d mdot/d pa, d mdot/d pb) (implicit function theorem for the Newton laws)."""
         valve = (self.valve_C, self.valve_b, self.valve_m)
         if self.law == "pipe":
-            return pipe_mass_flow(pa, pb, RTv, self.geometry(mu_value))
+            return pipe_mass_flow(pa, pb, RTv, self.geometry(mu_value), grad)
         if self.law == "valve":
-            return valve_mass_flow_ca(pa, pb, RTv, valve)
+            return valve_mass_flow_grad(pa, pb, RTv, valve) if grad else \
+                valve_mass_flow_ca(pa, pb, RTv, valve)
         if self.law == "valve+pipe":
-            return series_mass_flow(pa, pb, RTv, self.geometry(mu_value), valve)
+            return series_mass_flow(pa, pb, RTv, self.geometry(mu_value), valve, grad)
         raise ValueError(f"unknown flow law {self.law!r}")
+
+    def inertive(self, pa, pb, state, opening, RTv, mu_value: float):
+        """(mdot into side b, valve mass flow out of side a, d(mdot, p_m)/dt) (`inertive_rhs`)."""
+        valve = (self.valve_C, self.valve_b, self.valve_m)
+        return inertive_rhs(pa, pb, state, opening, RTv, self.geometry(mu_value), valve,
+                            self.volume)

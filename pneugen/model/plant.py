@@ -6,7 +6,9 @@ C_r the open restriction (0 = all valves closed; pipes in parallel add).
 
 A rig with a physical connection law on any pipe (`Rig.physical`, `model.flow`) takes instead of
 C_r the vector w = (opening of each pipe in [0, 1], an extra laminar C_r): Q = sum_j w_j R T
-mdot_j(p_r, p_s) + w_extra/2 (p_r^2 - p_s^2) (the extra term carries C_r,opt).
+mdot_j(p_r, p_s) + w_extra/2 (p_r^2 - p_s^2) (the extra term carries C_r,opt). A pipe with
+air-column inertance adds two states after the four, (mdot_j, p_m,j): its column's flow enters
+the spring, its valve's flow w_j mdot_valve(p_r, p_m) leaves the reservoir (`model.flow`).
 """
 
 from __future__ import annotations
@@ -40,48 +42,121 @@ def plant_expressions(rig: Rig):
     return (xi, u, cr, *_with_bellows(rig, xi, u, rhs, force))
 
 
-def connection_flows(rig: Rig, p_r, p_s, theta: dict | None = None) -> list:
-    """R T mdot of each pipe from reservoir to spring, fully open (CasADi; Eq. 2 for laminar).
-    theta: values (or CasADi symbols) replacing "<pipe>.restriction" (laminar), "<pipe>.<key>"
-    of a physical pipe (e.g. valve_C, length), for calibration."""
+def _pipe_theta(p, theta: dict) -> dict:
+    return {k.split(".", 1)[1]: v for k, v in theta.items() if k.startswith(p.name + ".")}
+
+
+def connection_flows(rig: Rig, p_r, p_s, theta: dict | None = None, grad: bool = False) -> list:
+    """R T mdot of each pipe from reservoir to spring, fully open (CasADi; Eq. 2 for laminar),
+    the quasi-steady law also for an inertive pipe. theta: values (or CasADi symbols) replacing
+    "<pipe>.restriction" (laminar), "<pipe>.<key>" of a physical pipe (e.g. valve_C, length), for
+    calibration. grad: (q, dq/dp_r, dq/dp_s) per pipe (implicit function theorem, `model.flow`)."""
     r = rig.file.rig
     RT = R_AIR * r.temperature
     p0 = rig.gas_datum
     theta = theta or {}
     out = []
     for p in rig.pipes:
-        mine = {k.split(".", 1)[1]: v for k, v in theta.items() if k.startswith(p.name + ".")}
+        mine = _pipe_theta(p, theta)
         if p.connection is None:
             C_r = mine.get("restriction", p.restriction)
-            out.append(C_r / 2 * ((p_r - p0) ** 2 - (p_s - p0) ** 2))
+            q = C_r / 2 * ((p_r - p0) ** 2 - (p_s - p0) ** 2)
+            out.append((q, C_r * (p_r - p0), -C_r * (p_s - p0)) if grad else q)
         else:
             conn = dataclasses.replace(p.connection, **mine)
-            out.append(RT * conn.mass_flow(p_r, p_s, RT, r.air_viscosity))
+            f = conn.mass_flow(p_r, p_s, RT, r.air_viscosity, grad)
+            out.append(tuple(RT * v for v in f) if grad else RT * f)
     return out
+
+
+def inertive_pipes(rig: Rig) -> list[int]:
+    """Indices of the pipes whose air column is a state ([[pipe]] inertance = true)."""
+    return [j for j, p in enumerate(rig.pipes) if p.connection is not None and p.connection.inertance]
+
+
+def state_size(rig: Rig) -> int:
+    """4 (x, v, p_s, p_r), plus (mdot, p_m) per inertive pipe (`model.flow`)."""
+    return 4 + 2 * len(inertive_pipes(rig))
+
+
+def _newton_law(p) -> bool:
+    """A pipe whose flow is solved by Newton (its Jacobian by the implicit function theorem)."""
+    c = p.connection
+    return c is not None and not c.inertance and c.law in ("pipe", "valve+pipe")
 
 
 PLANT_KEYS = {"damping": S.c_s, "polytropic_exponent": S.n}  # theta keys of the symbolic model
 
 
-def physical_plant_expressions(rig: Rig, theta: dict | None = None):
-    """(xi, u, w, rhs, force): Eq. (1) with Q = sum_j w_j Q_j + w_extra Eq. (2) (module doc).
-    theta: overrides for calibration (`connection_flows`, PLANT_KEYS, "friction")."""
+def _connections(rig: Rig, xi, w, theta: dict, held):
+    """(Q into the spring, Q out of the reservoir, the inertive pipes' d state/dt, Newton flows):
+    held: a symbol per Newton-law pipe standing for its flow (None: the flow itself)."""
+    RT = R_AIR * rig.file.rig.temperature
+    mu_ = rig.file.rig.air_viscosity
+    flows = connection_flows(rig, xi[3], xi[2], theta, grad=held is not None)
+    Qs = Qr = flow_term(w[len(rig.pipes)], xi[3], xi[2], rig.gas_datum)
+    extra, k, newton = [], 4, []
+    for j, p in enumerate(rig.pipes):
+        if p.connection is not None and p.connection.inertance:
+            conn = dataclasses.replace(p.connection, **_pipe_theta(p, theta))
+            md, qv, d = conn.inertive(xi[3], xi[2], xi[k:k + 2], w[j], RT, mu_)
+            Qs, Qr, k = Qs + RT * md, Qr + RT * qv, k + 2
+            extra.append(d)
+            continue
+        if held is None:
+            q = flows[j]
+        elif _newton_law(p):
+            q = held[len(newton)]
+            newton.append(flows[j])
+        else:
+            q = flows[j][0]
+        Qs, Qr = Qs + w[j] * q, Qr + w[j] * q
+    return Qs, Qr, extra, newton
+
+
+def _physical(rig: Rig, theta: dict | None, held_flows: bool):
     theta = theta or {}
     ch = rig.characteristic
     nl = nonlinear_model(flow=S.Q).with_characteristic(ch.area(), ch.volume())
     npipe = len(rig.pipes)
-    xi, u, w = ca.SX.sym("xi", 4), ca.SX.sym("u", 2), ca.SX.sym("w", npipe + 1)
-    flows = connection_flows(rig, xi[3], xi[2], theta)
-    Q = sum(w[j] * flows[j] for j in range(npipe))
-    Q = Q + flow_term(w[npipe], xi[3], xi[2], rig.gas_datum)
+    xi, u = ca.SX.sym("xi", state_size(rig)), ca.SX.sym("u", 2)
+    w = ca.SX.sym("w", npipe + 1)
+    held = ca.SX.sym("q", sum(map(_newton_law, rig.pipes))) if held_flows else None
+    Qs, Qr, extra, newton = _connections(rig, xi, w, theta, held)
     mapping = {sym: float(val) for sym, val in rig.values().items() if sym != S.C_r}
     mapping.update({sym: theta[k] for k, sym in PLANT_KEYS.items() if k in theta})
     mapping.update({S.x: xi[0], S.v: xi[1], S.p_s: xi[2], S.p_r: xi[3], S.y: u[0], S.ydot: u[1],
-                    S.Q: Q})
+                    S.Q: Qs})
     memo: dict = {}
-    rhs = ca.vertcat(*[sympy_to_casadi(e, mapping, memo) for e in nl.rhs])
+    rows = [sympy_to_casadi(e, mapping, memo) for e in nl.rhs[:3]]
+    rows.append(sympy_to_casadi(nl.rhs[3], {**mapping, S.Q: Qr}))  # the reservoir's outflow
     force = sympy_to_casadi(nl.force, mapping, memo)
-    return (xi, u, w, *_with_bellows(rig, xi, u, rhs, force, theta.get("friction")))
+    rhs, force = _with_bellows(rig, xi, u, ca.vertcat(*rows), force, theta.get("friction"))
+    return xi, u, w, ca.vertcat(rhs, *extra), force, held, newton
+
+
+def physical_plant_expressions(rig: Rig, theta: dict | None = None):
+    """(xi, u, w, rhs, force): Eq. (1) with Q = sum_j w_j Q_j + w_extra Eq. (2) (module doc);
+    an inertive pipe adds its states (mdot, p_m) after the four. theta: overrides for
+    calibration (`connection_flows`, PLANT_KEYS, "friction")."""
+    xi, u, w, rhs, force, _, _ = _physical(rig, theta, False)
+    return xi, u, w, rhs, force
+
+
+def physical_plant_jacobian(rig: Rig):
+    """(xi, u, w, rhs, J = d rhs/d xi), the Newton-solved flows differentiated by the implicit
+    function theorem (`model.flow`): J = d rhs/d xi at fixed flows + d rhs/d q dq/d(p_r, p_s).
+    Equal to differentiating the unrolled iterations at their converged root, far cheaper."""
+    xi, u, w, rhs, _, held, newton = _physical(rig, None, True)
+    J = ca.jacobian(rhs, xi)
+    if newton:
+        dq = ca.SX(len(newton), xi.numel())
+        for i, (_, d_r, d_s) in enumerate(newton):
+            dq[i, 3], dq[i, 2] = d_r, d_s
+        J = J + ca.mtimes(ca.jacobian(rhs, held), dq)
+    q = ca.vertcat(*[f[0] for f in newton])
+    out = ca.substitute([rhs, J], [held], [q]) if newton else [rhs, J]
+    return xi, u, w, out[0], out[1]
 
 
 def _with_bellows(rig: Rig, xi, u, rhs, force, friction=None):
@@ -99,9 +174,10 @@ def plant_function(rig: Rig) -> ca.Function:
 
 
 def equilibrium(rig: Rig) -> np.ndarray:
-    """Static state: x = v = 0, p_s = p_r = p_atm + M g / A_s(z0)."""
+    """Static state: x = v = 0, p_s = p_r = p_atm + M g / A_s(z0); an inertive pipe's
+    mdot = 0, p_m = p_s."""
     p = rig.file.rig.atmospheric_pressure + rig.static_gauge_pressure
-    return np.array([0.0, 0.0, p, p])
+    return np.array([0.0, 0.0, p, p] + [0.0, p] * len(inertive_pipes(rig)))
 
 
 def harmonic_response(rig: Rig, C_r: float, amplitude: float, omega: float, xi0: np.ndarray,
@@ -124,3 +200,17 @@ def harmonic_response(rig: Rig, C_r: float, amplitude: float, omega: float, xi0:
     F = ca.integrator("ref", "cvodes", {"x": xs, "t": t, "ode": ode_s}, 0.0, ts, opts)
     res = F(x0=np.asarray(xi0, float) / scale)
     return ts, (np.array(res["xf"]).T * scale)
+
+
+def small_signal_transmissibility(rig: Rig, w, omega) -> np.ndarray:
+    """X/Y(j omega) of the physical plant linearised at the static state with the openings w
+    (`physical_plant_expressions`: CasADi's Jacobian, so an inertive pipe's column and node
+    are in it). Complex, one value per omega (rad/s)."""
+    xi, u, wv, rhs, _ = physical_plant_expressions(rig)
+    AB = ca.Function("AB", [xi, u, wv], [ca.jacobian(rhs, xi), ca.jacobian(rhs, u)])
+    A, B = (np.array(m) for m in AB(equilibrium(rig), [0.0, 0.0], np.asarray(w, float)))
+    out = []
+    for om in np.atleast_1d(np.asarray(omega, float)):
+        s = 1j * om
+        out.append(np.linalg.solve(s * np.eye(len(A)) - A, B[:, 0] + s * B[:, 1])[0])
+    return np.array(out)

@@ -185,7 +185,7 @@ def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> 
         conn = None
         if p.flow != "laminar":
             conn = Connection(p.flow, p.diameter, p.length, p.roughness, p.K_in, p.K_out,
-                              p.valve_C, p.valve_b, p.valve_m)
+                              p.valve_C, p.valve_b, p.valve_m, p.inertance)
         pipes.append(Pipe(p.name, C_r, p.diameter, conn))
     digest = hashlib.sha256(raw if raw is not None else text.encode()).hexdigest()
     rig = Rig(file=f, source=source, sha256=digest, characteristic=ch, pipes=tuple(pipes))

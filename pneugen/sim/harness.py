@@ -1,7 +1,7 @@
 """The rig side of one sample, defined once: sensors (ADC counts), the valves (command delay
 line, travel), C_r and the plant step, as CasADi Functions built from the symbolic plant.
 
-State h = [xi (4: x, v, p_s, p_r), the valve masks in flight (`delay` samples), the valve
+State h = [xi (x, v, p_s, p_r, then an inertive pipe's mdot, p_m: `model.plant.state_size`), the valve masks in flight (`delay` samples), the valve
 openings (n_pipes, 0..1)]; exogenous inputs per sample exo = [y_k, yd_k, y_k+1, yd_k+1, n_k].
 
     sense(h, exo) -> counts [measured channel, LVDT, spring gauge pressure]
@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..model.plant import state_size
 from ..model.rigfile import Rig
 from .plant import plant
 from ..model.sensors import lvdt_adc, pressure_adc
@@ -41,7 +42,7 @@ class Harness:
 
     @property
     def size(self) -> int:
-        return 4 + self.delay + self.n_pipes
+        return state_size(self.rig) + self.delay + self.n_pipes
 
     def initial_state(self, safe_mask: int) -> np.ndarray:
         """At rest at the operating point, the safe valves open and in flight."""
@@ -63,8 +64,8 @@ def _sense(rig: Rig, h, exo, measured: str):
 
 
 def _advance(rig: Rig, dt: float, delay: int, travel: float, h, exo, mask):
-    n = len(rig.pipes)
-    xi, line, op = h[0:4], h[4:4 + delay], h[4 + delay:4 + delay + n]
+    n, nx = len(rig.pipes), state_size(rig)
+    xi, line, op = h[0:nx], h[nx:nx + delay], h[nx + delay:nx + delay + n]
     acting = line[0] if delay else mask
     line_next = [line[i] for i in range(1, delay)] + [mask] if delay else []
     C = [p.restriction for p in rig.pipes]
@@ -86,7 +87,7 @@ def _advance(rig: Rig, dt: float, delay: int, travel: float, h, exo, mask):
 @functools.lru_cache(maxsize=32)
 def _build(rig: Rig, dt: float, delay: int, travel: float, measured: str) -> Harness:
     n = len(rig.pipes)
-    h = ca.SX.sym("h", 4 + delay + n)
+    h = ca.SX.sym("h", state_size(rig) + delay + n)
     exo = ca.SX.sym("exo", N_EXO)
     mask = ca.SX.sym("mask")
     sense = ca.Function("pneugen_harness_sense", [h, exo], [_sense(rig, h, exo, measured)],

@@ -57,22 +57,27 @@ def solve_nopivot(A, b):
     return ca.vertcat(*x)
 
 
-def sdirk3_step(rhs: ca.Function, h: float, newton: int = 2, name: str = "sdirk3") -> ca.Function:
+def sdirk3_step(rhs: ca.Function, h: float, newton: int = 2, name: str = "sdirk3",
+                fJ: ca.Function | None = None, sym=ca.SX) -> ca.Function:
     """One step of Alexander's SDIRK3 for dx/dt = rhs(x, u, p), u = (y, ydot), p a parameter
     vector (C_r, or the valve openings of a physical rig) interpolated linearly over the step.
+    fJ: (x, u, p) -> (rhs, d rhs/dx) when the Jacobian is known in a cheaper form than by
+    differentiating rhs (`model.plant.physical_plant_jacobian`). sym: ca.SX (one flat expression
+    graph: inlines, maps, code-generates) or ca.MX (rhs and fJ stay calls: compact C for
+    `sim.native`, the same operations).
 
     Returns F(x0, y0, yd0, y1, yd1, p0, p1) -> x1.
     """
     nx, npar = rhs.size1_in(0), rhs.size1_in(2)
-    x0 = ca.SX.sym("x0", nx)
-    y0, yd0, y1, yd1 = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1"))
-    p0, p1 = ca.SX.sym("p0", npar), ca.SX.sym("p1", npar)
+    x0 = sym.sym("x0", nx)
+    y0, yd0, y1, yd1 = (sym.sym(n) for n in ("y0", "yd0", "y1", "yd1"))
+    p0, p1 = sym.sym("p0", npar), sym.sym("p1", npar)
     xs = ca.SX.sym("xs", nx)
     us = ca.SX.sym("us", 2)
     ps = ca.SX.sym("ps", npar)
-    f_expr = rhs(xs, us, ps)
-    J_expr = ca.jacobian(f_expr, xs)
-    fJ = ca.Function("fJ", [xs, us, ps], [f_expr, J_expr])
+    if fJ is None:
+        f_expr = rhs(xs, us, ps)
+        fJ = ca.Function("fJ", [xs, us, ps], [f_expr, ca.jacobian(f_expr, xs)])
     K = []
     Z = x0
     for i in range(3):
@@ -87,7 +92,7 @@ def sdirk3_step(rhs: ca.Function, h: float, newton: int = 2, name: str = "sdirk3
         for _ in range(newton):
             fz, Jz = fJ(Z, u_i, p_i)
             G = Z - base - h * GAMMA * fz
-            Z = Z - solve_nopivot(ca.SX.eye(nx) - h * GAMMA * Jz, G)
+            Z = Z - solve_nopivot(sym.eye(nx) - h * GAMMA * Jz, G)
         K.append((Z - base) / (h * GAMMA))
     return ca.Function(name, [x0, y0, yd0, y1, yd1, p0, p1], [Z],
                        ["x0", "y0", "yd0", "y1", "yd1", "p0", "p1"], ["x1"])

@@ -316,8 +316,9 @@ def run_fixed(rig: Rig, ex: ExcitationSeries, C_r: np.ndarray, pipe: np.ndarray,
     est_rate = rig.estimator.sample_rate
     pl = plant(rig, 1.0 / est_rate)
     n = len(ex.t)
-    F = pl.step.mapaccum(BLOCK)
-    xi = np.empty((n, 4))
+    step = pl.runner(n - 1)  # compiled to C for a long run (`sim.native`)
+    F = step.mapaccum(BLOCK)
+    xi = np.empty((n, pl.nx))
     xi[0] = pl.x0
     stopped = None
     last = n
@@ -329,7 +330,7 @@ def run_fixed(rig: Rig, ex: ExcitationSeries, C_r: np.ndarray, pipe: np.ndarray,
     for i0 in range(0, n - 1, BLOCK):
         i1 = min(i0 + BLOCK, n - 1)
         m = i1 - i0
-        Fm = F if m == BLOCK else pl.step.mapaccum(m)
+        Fm = F if m == BLOCK else step.mapaccum(m)
         res = np.array(Fm(state, ex.y[None, i0:i1], ex.yd[None, i0:i1], y_next[None, i0:i1],
                           yd_next[None, i0:i1], W[:, i0:i1], W_next[:, i0:i1])).T
         xi[i0 + 1:i1 + 1] = res

@@ -19,9 +19,13 @@ import casadi as ca
 import numpy as np
 
 from ..model.flow import R_AIR
-from ..model.plant import connection_flows, equilibrium, physical_plant_expressions, plant_expressions
+from ..model.plant import (connection_flows, equilibrium, physical_plant_expressions,
+                           inertive_pipes, physical_plant_jacobian, plant_expressions, state_size)
 from ..model.rigfile import Rig
 from .integrator import hermite, sdirk3_step
+from .native import native
+
+NATIVE_MIN_WORK = 1e9  # VM instructions of a run above which the step is compiled (~5 s of VM)
 
 
 @dataclass(frozen=True)
@@ -32,33 +36,62 @@ class Plant:
     dt: float
     substeps: int
     step: ca.Function  # one sample: (xi, y0, yd0, y1, yd1, C0, C1) -> xi (C0, C1: w if physical)
+    fJ: ca.Function | None = None  # (xi, u, w) -> (rhs, Jacobian) of a physical rig
+    newton: int = 2
 
     @property
     def x0(self) -> np.ndarray:
         return equilibrium(self.rig)
 
+    @property
+    def nx(self) -> int:
+        """State size: 4, plus 2 per inertive pipe (`model.plant.state_size`)."""
+        return state_size(self.rig)
 
-@functools.lru_cache(maxsize=16)
-def _build(rig: Rig, dt: float, substeps: int, newton: int) -> Plant:
-    xi, u, cr, rhs, force = (physical_plant_expressions if rig.physical else plant_expressions)(rig)
-    f = ca.Function("rig_rhs", [xi, u, cr], [rhs], ["xi", "u", "C_r"], ["dxi"])
-    npar = cr.numel()
-    fo = ca.Function("rig_force", [xi, u], [force])
-    h = dt / substeps
-    sub = sdirk3_step(f, h, newton, "rig_substep")
-    # one sample of dt made of `substeps` SDIRK steps, inputs interpolated inside the sample
-    x0 = ca.SX.sym("x0", 4)
-    y0, yd0, y1, yd1 = (ca.SX.sym(n) for n in ("y0", "yd0", "y1", "yd1"))
-    c0, c1 = ca.SX.sym("C0", npar), ca.SX.sym("C1", npar)
+    def runner(self, n_steps: int) -> ca.Function:
+        """The step to evaluate `n_steps` times numerically: compiled to C (`sim.native`, the
+        same operations, bit for bit) when the run is long enough to repay the compilation,
+        else `step` in CasADi's virtual machine."""
+        if n_steps * self.step.n_instructions() < NATIVE_MIN_WORK:
+            return self.step
+        return _native_step(self) or self.step
+
+
+def _sample_step(f: ca.Function, fJ: ca.Function | None, dt: float, substeps: int, newton: int,
+                 sym=ca.SX) -> ca.Function:
+    """One sample of dt made of `substeps` SDIRK steps, inputs interpolated inside the sample."""
+    npar, nx = f.size1_in(2), f.size1_in(0)
+    sub = sdirk3_step(f, dt / substeps, newton, "rig_substep", fJ, sym)
+    x0 = sym.sym("x0", nx)
+    y0, yd0, y1, yd1 = (sym.sym(n) for n in ("y0", "yd0", "y1", "yd1"))
+    c0, c1 = sym.sym("C0", npar), sym.sym("C1", npar)
     x = x0
     for k in range(substeps):
         sa, sb = k / substeps, (k + 1) / substeps
         ya, yda = hermite(sa, dt, y0, yd0, y1, yd1)
         yb, ydb = hermite(sb, dt, y0, yd0, y1, yd1)
         x = sub(x, ya, yda, yb, ydb, c0 + sa * (c1 - c0), c0 + sb * (c1 - c0))
-    step = ca.Function("rig_step", [x0, y0, yd0, y1, yd1, c0, c1], [x],
+    return ca.Function("rig_step", [x0, y0, yd0, y1, yd1, c0, c1], [x],
                        ["xi", "y0", "yd0", "y1", "yd1", "C0", "C1"], ["xi_next"])
-    return Plant(rig, f, fo, dt, substeps, step)
+
+
+@functools.lru_cache(maxsize=16)
+def _build(rig: Rig, dt: float, substeps: int, newton: int) -> Plant:
+    xi, u, cr, rhs, force = (physical_plant_expressions if rig.physical else plant_expressions)(rig)
+    f = ca.Function("rig_rhs", [xi, u, cr], [rhs], ["xi", "u", "C_r"], ["dxi"])
+    fo = ca.Function("rig_force", [xi, u], [force])
+    fJ = None
+    if rig.physical:  # the flows' derivatives by the implicit function theorem
+        xj, uj, wj, rj, Jj = physical_plant_jacobian(rig)
+        fJ = ca.Function("rig_fJ", [xj, uj, wj], [rj, Jj])
+    step = _sample_step(f, fJ, dt, substeps, newton)
+    return Plant(rig, f, fo, dt, substeps, step, fJ, newton)
+
+
+@functools.lru_cache(maxsize=16)
+def _native_step(pl: Plant) -> ca.Function | None:
+    """The sample step built with MX calls of rhs and fJ (compact C), compiled (`sim.native`)."""
+    return native(_sample_step(pl.rhs, pl.fJ, pl.dt, pl.substeps, pl.newton, ca.MX))
 
 
 def plant(rig: Rig, dt: float, substeps: int = 1, newton: int = 2) -> Plant:
@@ -83,9 +116,10 @@ def valve_inputs(rig: Rig, C_r: np.ndarray, pipe: np.ndarray) -> np.ndarray:
 def simulate_fixed(pl: Plant, y: np.ndarray, yd: np.ndarray, C_r: np.ndarray,
                    xi0: np.ndarray | None = None) -> np.ndarray:
     """Open-loop run: excitation samples y, yd (n,), restriction C_r per sample (n,), or the
-    plant's parameter per sample (n, n_par) (`valve_inputs`). -> (n, 4)."""
+    plant's parameter per sample (n, n_par) (`valve_inputs`). -> (n, n_x): x, v, p_s, p_r
+    (and an inertive pipe's mdot, p_m, `model.plant.state_size`)."""
     n = len(y)
-    F = pl.step.mapaccum(n - 1)
+    F = pl.runner(n - 1).mapaccum(n - 1)
     x0 = pl.x0 if xi0 is None else np.asarray(xi0, float)
     W = np.asarray(C_r, float).reshape(n, -1).T
     res = F(x0, y[None, :-1], yd[None, :-1], y[None, 1:], yd[None, 1:], W[:, :-1], W[:, 1:])
@@ -105,11 +139,11 @@ def simulate_reference(rig: Rig, excitation, t: np.ndarray, C_r: np.ndarray,
     y_e, yd_e = excitation(ts)
     p = ca.SX.sym("p", cr.numel())
     W = np.asarray(C_r, float).reshape(len(t), -1)
-    scale = np.array([1e-3, 1e-2, 1e5, 1e5])
-    xs = ca.SX.sym("xs", 4)
+    scale = np.array([1e-3, 1e-2, 1e5, 1e5] + [1e-3, 1e5] * ((xi.numel() - 4) // 2))
+    xs = ca.SX.sym("xs", xi.numel())
     ode = ca.substitute(rhs, ca.vertcat(xi, u, cr), ca.vertcat(xs * scale, y_e, yd_e, p)) / scale
     x = (equilibrium(rig) if xi0 is None else np.asarray(xi0, float)) / scale
-    out = np.empty((len(t), 4))
+    out = np.empty((len(t), xi.numel()))
     out[0] = x * scale
     # segments of constant C_r
     change = np.flatnonzero(np.any(np.diff(W, axis=0) != 0, axis=1)) + 1
@@ -158,9 +192,20 @@ def _flows_function(rig: Rig) -> ca.Function:
     return ca.Function("rig_flows", [pr, ps], [ca.vertcat(*connection_flows(rig, pr, ps))])
 
 
+@functools.lru_cache(maxsize=16)
+def _flows_native(rig: Rig) -> ca.Function | None:
+    return native(_flows_function(rig))
+
+
 def open_pipe_mass_flow(rig: Rig, xi: np.ndarray, pipe: np.ndarray) -> np.ndarray:
-    """|mdot| (kg/s) through the open pipe per sample of a physical rig (0 where pipe < 0)."""
-    q = np.array(_flows_function(rig).map(len(xi))(xi[None, :, 3], xi[None, :, 2]))
+    """|mdot| (kg/s) through the open pipe per sample of a physical rig (0 where pipe < 0);
+    an inertive pipe's is its state (the column's flow), the others' their law's."""
+    f = _flows_function(rig)
+    if len(xi) * f.n_instructions() >= NATIVE_MIN_WORK / 4:  # compiles in ~3 s (the step ~7)
+        f = _flows_native(rig) or f
+    q = np.array(f.map(len(xi))(xi[None, :, 3], xi[None, :, 2]))
+    for k, j in enumerate(inertive_pipes(rig)):
+        q[j] = xi[:, 4 + 2 * k] * R_AIR * rig.file.rig.temperature
     k = np.clip(pipe, 0, len(rig.pipes) - 1)
     mdot = np.abs(q[k, np.arange(len(xi))]) / (R_AIR * rig.file.rig.temperature)
     return np.where(pipe >= 0, mdot, 0.0)
