@@ -579,7 +579,8 @@ def _parser_calibrate(sub) -> None:
     p.add_argument("--out", required=True, metavar="M2.toml", help="the fitted model file")
     p.add_argument("--fit", default=None, metavar="K1,K2",
                    help="keys to fit (default: each valve's valve_C, a bare pipe's length, "
-                        "a laminar pipe's restriction; damping)")
+                        "a laminar pipe's restriction; damping; also e.g. valve_delay, "
+                        "friction, polytropic_exponent, <pipe>.length)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=cmd_calibrate)
 
@@ -614,6 +615,9 @@ def cmd_calibrate(args) -> int:
             print(f"{k:20s} {v:.5g} +- {fit.stderr[k]:.2g}   (start {fit.start[k]:.5g})")
         print(f"residual rms: x {fit.residual_rms['x']:.3g} m, p_s {fit.residual_rms['p_s']:.3g} Pa;"
               f" {fit.iterations} iterations, {fit.seconds:.1f} s -> {args.out}")
+        if not fit.converged:
+            print("warning: the fit did not converge (iteration limit): the record may not "
+                  "excite every fitted key (fewer keys, or a longer record with more switches)")
     return 0
 
 

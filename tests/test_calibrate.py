@@ -2,11 +2,14 @@
 the parameters of a synthetic rig it does not know, replay measures the model, bad input is
 one line (exit 2)."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
+from pneugen.bench.calibrate import TRUTH, excitation
 from pneugen.calibration import fit as C
-from pneugen.calibration.recording import read_recording, synthesize, write_recording
+from pneugen.calibration.recording import (delayed_openings, openings, read_recording, synthesize,
+                                           write_recording)
 from pneugen.calibration.replay import replay
 from pneugen.model.rigfile import load_rig, parse_rig
 
@@ -86,3 +89,80 @@ def test_fit_keys_follow_each_pipes_law(model_text):
     lam = parse_rig(model_text)
     assert C.default_keys(lam) == ["narrow.restriction", "wide.restriction", "damping"]
     assert "wide.valve_C" not in C.fit_keys(lam)
+
+
+def test_step_openings_shift_the_mask_like_the_plant():
+    """StepOpenings (the fit's valve openings per RK4 step, a logistic switch) moves each switch
+    by the same time as the plant's delayed, sample-ramped openings (recording.
+    delayed_openings): equal integrals, means within a few % of a step, whole and fractional
+    delays; its d-slope is the finite difference's; symbolic = numeric."""
+    rig = load_rig(PHYS)
+    dt, n = 1e-3, 400
+    mask = np.where(np.arange(n) < 120, 1, np.where(np.arange(n) < 250, 2, 3))
+    steps = np.arange(0, n - 2 * C.RK4_STEP - 150, C.RK4_STEP, dtype=float)
+    op = C.StepOpenings.of(openings(rig, mask), steps, dt)
+    fine = 200  # points per sample: the piecewise-linear openings integrate exactly (trapezoid)
+    tt = np.arange((n - 1) * fine + 1) / fine
+    seg = C.RK4_STEP * fine
+    for d in (0.0, 0.015, 0.0123, 0.0504):
+        w = delayed_openings(rig, mask, dt, d)
+        wf = np.column_stack([np.interp(tt, np.arange(n), w[:, j]) for j in range(w.shape[1])])
+        mean = np.array([[np.trapezoid(wf[int(a) * fine:int(a) * fine + seg + 1, j], dx=1 / fine)
+                          / C.RK4_STEP for a in steps] for j in range(w.shape[1])])
+        W, dW = op.numeric(d)
+        assert np.max(np.abs(W.sum(1) - mean.sum(1))) < 1e-6
+        assert np.max(np.abs(W - mean)) < 0.1
+        h = 1e-7
+        fd = (op.numeric(d + h)[0] - op.numeric(d - h)[0]) / (2 * h)
+        assert np.max(np.abs(dW - fd)) < 1e-4 * np.max(np.abs(dW))
+        sym = np.array(ca.Function("W", [], [op.symbolic(ca.DM(d))])()["o0"])
+        assert np.allclose(sym, W, atol=1e-12)
+
+
+def test_calibration_recovers_the_valve_delay(capsys):
+    """A synthetic recording whose valves act 15 ms after the recorded mask; the model file
+    says 10 ms: `--fit valve_delay` recovers the 15 ms within 2 ms (with its standard error)."""
+    rig = load_rig(PHYS)
+    assert rig.file.valves.delay == 0.010
+    t, y, yd, m = excitation(1, T=6.0, n_switch=2)
+    rec = synthesize(rig, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1, delay=0.015)
+    fit = C.calibrate(rig, rec, [C.DELAY_KEY], n_windows=2)
+    d, se = fit.values[C.DELAY_KEY], fit.stderr[C.DELAY_KEY]
+    with capsys.disabled():
+        print(f"\nvalve delay: true 15.000 ms, fitted {1e3 * d:.3f} +- {1e3 * se:.3f} ms "
+              f"(start 10 ms), {fit.iterations} iterations, {fit.seconds:.1f} s")
+    assert abs(d - 0.015) < 0.002 and 0 < se < 0.002
+
+
+def test_fitted_valve_delay_goes_to_the_valves_table(model_text):
+    out = C.fitted_model_text(PHYS.read_text(), {C.DELAY_KEY: 0.0153, "damping": 80.0})
+    rig = parse_rig(out)
+    assert rig.file.valves.delay == 0.0153 and rig.file.air_spring.damping == 80.0
+    bare = "\n".join(ln for ln in PHYS.read_text().split("\n")
+                     if not ln.startswith(("[valves]", "delay", "travel", "allow_closed")))
+    assert parse_rig(C.fitted_model_text(bare, {C.DELAY_KEY: 0.02})).file.valves.delay == 0.02
+
+
+@pytest.mark.slow
+def test_calibration_fits_the_delay_with_the_connection(tmp_path):
+    """The default keys and the delay together, on a rig off the model file in its valves,
+    lines, damping and delay (the benchmark's truth with 18 ms): the delay lands within 2 ms
+    and the damping within 10 % (the valve conductances absorb the unfitted line lengths,
+    docs/model.md)."""
+    text = PHYS.read_text()
+    truth = parse_rig(C.fitted_model_text(text, {**TRUTH, C.DELAY_KEY: 0.018}))
+    t, y, yd, m = excitation(1, T=20.0, n_switch=6)
+    rec = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
+    rig = load_rig(PHYS)
+    fit = C.calibrate(rig, rec, C.default_keys(rig) + [C.DELAY_KEY])
+    assert fit.converged and abs(fit.values[C.DELAY_KEY] - 0.018) < 0.002
+    assert abs(fit.values["damping"] - TRUTH["damping"]) < 0.1 * TRUTH["damping"]
+
+
+def test_calibrating_an_inertive_model_is_one_line(tmp_path):
+    text = PHYS.read_text().replace("valve_m = 0.5\n", "valve_m = 0.5\ninertance = true\n", 1)
+    m = tmp_path / "m.toml"
+    m.write_text(text)
+    cp = run_cli("calibrate", "--model", m, "--recording", _recording(tmp_path), "--out",
+                 tmp_path / "o.toml")
+    assert_one_line_error(cp, "pipe 'narrow' has inertance = true", code=2)

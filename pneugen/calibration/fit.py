@@ -13,10 +13,20 @@ parameter the record does not excite at its start). The recording is fitted on w
 spread over the record, their initial states free), which keeps the fit to a minute. Standard
 errors: s^2 (J^T J)^-1 of the condensed residual Jacobian J = d r / d(window states, eta), s^2 =
 RSS / (m - n); correlations from the same matrix.
+
+The valve delay (`--fit valve_delay`, written to [valves] delay): the recorded mask acts d s
+late (`recording.delayed_openings`: a one-sample ramp). In the fit each switch is a logistic
+step 1/2 (1 + tanh((t - t_sw - d)/tau)) about the ramp's centre t_sw, tau = dt/pi (the ramp's
+variance), and each RK4 step takes its exact mean over the step, closed form in log cosh
+(`StepOpenings`): C-infinity in d (the exact mean of the ramp is only C1, and its kinks at
+whole samples stall IPOPT at a whole-sample delay), the same time shift as the ramp. So d is
+one more IPOPT variable (d = d_0 + 10 ms eta_d, inside [0, 0.1] s), no outer search. Without
+the key d is the model file's [valves] delay.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -24,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import PneugenError
-from ..model.plant import physical_plant_expressions
+from ..model.plant import equilibrium, inertive_pipes, physical_plant_expressions
 from ..model.rigfile import Rig
 from .recording import Recording, openings
 
@@ -35,11 +45,14 @@ LEAD = 0.1  # s of a window before the valve switch it holds
 PRIOR = 1e-4  # weight of eta^2: keeps a parameter the data cannot see at its start value
 ETA_MAX = 3.0  # |ln(theta/theta0)| <= 3: a fitted value within a factor 20 of its start
 DEFAULT_FLOOR = {"damping": 50.0, "friction": 5.0}  # start of a key that is 0 in the file
+DELAY_KEY = "valve_delay"  # --fit key of the valve delay ([valves] delay)
+DELAY_SCALE = 0.01  # s per unit of the delay's IPOPT variable
+DELAY_MAX = 0.1  # s: the range of [valves] delay
 
 
 def fit_keys(rig: Rig) -> list[str]:
     """Every key `--fit` accepts for this rig."""
-    keys = ["damping", "friction", "polytropic_exponent"]
+    keys = ["damping", "friction", "polytropic_exponent", DELAY_KEY]
     for p in rig.pipes:
         law = "laminar" if p.connection is None else p.connection.law
         mine = (["restriction"] if law == "laminar" else
@@ -65,12 +78,20 @@ def current_value(rig: Rig, key: str) -> float:
         return getattr(a, key)
     if key == "polytropic_exponent":
         return rig.file.rig.polytropic_exponent
+    if key == DELAY_KEY:
+        return rig.file.valves.delay
     name, k = key.split(".", 1)
     p = rig.pipe(name)
     return p.restriction if k == "restriction" else getattr(p.connection, k)
 
 
 def check_keys(rig: Rig, keys: list[str]) -> None:
+    """One-line errors for keys this rig cannot fit, and for a model the fit cannot take."""
+    inert = [rig.pipes[j].name for j in inertive_pipes(rig)]
+    if inert:
+        raise PneugenError(f"calibrate: pipe {inert[0]!r} has inertance = true: its tube's node "
+                           f"(~1e4 1/s) is too stiff for the fit's explicit RK4 steps; calibrate "
+                           f"the model without inertance (replay takes either)")
     known = fit_keys(rig)
     bad = [k for k in keys if k not in known]
     if bad:
@@ -91,12 +112,14 @@ class FitResult:
     iterations: int
     windows: int
     cpu_seconds: float = 0.0  # process CPU time (all threads): the fit's cost on a loaded machine
+    converged: bool = True  # IPOPT's convergence test passed (else: max_iter reached)
 
     def to_json(self) -> dict:
         return {"parameters": self.values, "start": self.start, "standard_errors": self.stderr,
                 "correlation": self.correlation.tolist(), "residual_rms": self.residual_rms,
                 "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
-                "iterations": self.iterations, "windows": self.windows}
+                "iterations": self.iterations, "windows": self.windows,
+                "converged": self.converged}
 
 
 def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float) -> ca.Function:
@@ -106,7 +129,7 @@ def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float) 
     xi, u, w, rhs, _ = physical_plant_expressions(rig, theta)
     f = ca.Function("f", [xi, u, w, eta], [rhs])
     S = RK4_STEP * INTERVAL
-    X, Y = ca.SX.sym("X", 4), ca.SX.sym("Y", 2, S + 1)
+    X, Y = ca.SX.sym("X", xi.numel()), ca.SX.sym("Y", 2, S + 1)
     W = ca.SX.sym("W", w.numel(), INTERVAL)
     h = RK4_STEP * dt
     x = X
@@ -139,6 +162,50 @@ def _windows(rec: Recording, n_windows: int) -> list[int]:
     return [a for i, a in enumerate(picks) if i == 0 or a - picks[i - 1] >= per]
 
 
+RAMP = 1 / math.pi  # samples: the switch's logistic width, the one-sample ramp's variance
+
+
+def _logcosh(x, fabs, log1p, exp):
+    return fabs(x) + log1p(exp(-2 * fabs(x))) - math.log(2.0)
+
+
+@dataclass(frozen=True)
+class StepOpenings:
+    """Each RK4 step's mean valve openings as a function of the valve delay d (module doc)."""
+
+    u0: np.ndarray  # (n_switch, n_steps): step start - the switch's ramp centre (samples)
+    delta: np.ndarray  # (n_switch, n_w): the openings' change at each recorded switch
+    first: np.ndarray  # (n_w,): the openings of the first sample
+    dt: float
+
+    @staticmethod
+    def of(w_all: np.ndarray, steps: np.ndarray, dt: float) -> "StepOpenings":
+        k = np.flatnonzero(np.any(np.diff(w_all, axis=0) != 0, axis=1)) + 1
+        return StepOpenings(steps[None, :] - (k[:, None] - 0.5), w_all[k] - w_all[k - 1],
+                            w_all[0], dt)
+
+    def _x(self, d):
+        x0 = (self.u0 - d / self.dt) / RAMP
+        return x0, x0 + RK4_STEP / RAMP
+
+    def numeric(self, d: float) -> tuple[np.ndarray, np.ndarray]:
+        """(W (n_w, n_steps), dW/dd) at delay d."""
+        x0, x1 = self._x(d)
+        lc = lambda x: _logcosh(x, np.abs, np.log1p, np.exp)  # noqa: E731
+        mean = 0.5 + RAMP / (2 * RK4_STEP) * (lc(x1) - lc(x0))
+        slope = (np.tanh(x0) - np.tanh(x1)) / (2 * RK4_STEP * self.dt)
+        return self.first[:, None] + self.delta.T @ mean, self.delta.T @ slope
+
+    def symbolic(self, d):
+        """W (n_w, n_steps) as a CasADi expression of the delay d."""
+        if not len(self.delta):
+            return ca.DM(np.repeat(self.first[:, None], self.u0.shape[1], 1))
+        x0, x1 = self._x(d)
+        lc = lambda x: _logcosh(x, ca.fabs, ca.log1p, ca.exp)  # noqa: E731
+        mean = 0.5 + RAMP / (2 * RK4_STEP) * (lc(x1) - lc(x0))
+        return self.first[:, None] + ca.mtimes(self.delta.T, mean)
+
+
 @dataclass
 class _Problem:
     """The multiple-shooting NLP's data: nodes, interval inputs, measurements, scaling."""
@@ -146,7 +213,7 @@ class _Problem:
     starts: np.ndarray  # node index at each interval's start (its end is start + 1)
     node_samples: np.ndarray  # sample index of every node
     Y: np.ndarray  # (2, (S + 1) n_int)
-    W: np.ndarray  # (n_w, INTERVAL n_int)
+    openings: StepOpenings  # W (n_w, INTERVAL n_int) of the valve delay
     xm: np.ndarray
     pm: np.ndarray  # absolute, Pa
     off: np.ndarray
@@ -154,12 +221,16 @@ class _Problem:
     sx: float
     sp: float
 
+    @property
+    def nx(self) -> int:
+        return len(self.scale)
+
 
 def _problem(rig: Rig, rec: Recording, n_windows: int) -> _Problem:
     S = RK4_STEP * INTERVAL
     per = int(round(WINDOW / rec.dt / S))
     yd, w_all = rec.ydot(), openings(rig, rec.valves)
-    starts, nodes, Y, W = [], [], [], []
+    starts, nodes, Y, steps = [], [], [], []
     for s0 in _windows(rec, n_windows):
         base = len(nodes)
         nodes += [s0 + k * S for k in range(per + 1)]
@@ -167,43 +238,61 @@ def _problem(rig: Rig, rec: Recording, n_windows: int) -> _Problem:
             a = s0 + k * S
             starts.append(base + k)
             Y.append(np.vstack([rec.y[a:a + S + 1], yd[a:a + S + 1]]))
-            W.append(w_all[a:a + S:RK4_STEP].T)
+            steps += list(range(a, a + S, RK4_STEP))
     ns = np.array(nodes)
     p_atm = rig.file.rig.atmospheric_pressure
     pm = rec.p_s[ns] + p_atm
-    return _Problem(np.array(starts), ns, np.hstack(Y), np.hstack(W), rec.x[ns], pm,
-                    np.array([0.0, 0.0, pm.mean(), pm.mean()]), np.array([1e-3, 1e-2, 1e4, 1e4]),
-                    float(np.std(rec.x[ns])) or 1e-6, float(np.std(pm)) or 1.0)
+    n_in = len(inertive_pipes(rig))  # each adds (mdot, p_m): at rest, at the spring's pressure
+    off = np.array([0.0, 0.0, pm.mean(), pm.mean()] + [0.0, pm.mean()] * n_in)
+    scale = np.array([1e-3, 1e-2, 1e4, 1e4] + [1e-4, 1e4] * n_in)
+    return _Problem(np.array(starts), ns, np.hstack(Y),
+                    StepOpenings.of(w_all, np.array(steps, float), rec.dt), rec.x[ns], pm, off,
+                    scale, float(np.std(rec.x[ns])) or 1e-6, float(np.std(pm)) or 1.0)
 
 
 def _initial_nodes(pr: _Problem, rec: Recording) -> np.ndarray:
     v = np.gradient(rec.x, rec.dt)[pr.node_samples]
-    X = np.vstack([pr.xm, v, pr.pm, np.full(len(pr.xm), pr.pm.mean())])
-    return (X - pr.off[:, None]) / pr.scale[:, None]
+    n = len(pr.xm)
+    rows = [pr.xm, v, pr.pm, np.full(n, pr.pm.mean())] + [np.zeros(n), pr.pm] * ((pr.nx - 4) // 2)
+    return (np.vstack(rows) - pr.off[:, None]) / pr.scale[:, None]
 
 
-def _nlp(Phi: ca.Function, pr: _Problem, n_eta: int):
-    """(nlp dict, GN hess_lag Function, n_nodes) of the multiple-shooting problem."""
-    nn, ni = len(pr.node_samples), len(pr.starts)
-    Z = ca.MX.sym("Z", 4 * nn + n_eta)
-    Xs = ca.reshape(Z[:4 * nn], 4, nn)
-    eta = Z[4 * nn:]
+def _nlp(Phi: ca.Function, pr: _Problem, n_eta: int, delay: tuple[float, bool]):
+    """(nlp dict, GN hess_lag Function, n_nodes) of the multiple-shooting problem; the decision
+    vector is (nodes, eta, [eta_d if the delay is fitted]); delay = (d_0, fitted)."""
+    nn, ni, nx = len(pr.node_samples), len(pr.starts), pr.nx
+    n_par = n_eta + int(delay[1])
+    Z = ca.MX.sym("Z", nx * nn + n_par)
+    Xs = ca.reshape(Z[:nx * nn], nx, nn)
+    eta = Z[nx * nn:nx * nn + n_eta]
+    d = delay[0] + DELAY_SCALE * Z[-1] if delay[1] else delay[0]
+    W = pr.openings.symbolic(d) if delay[1] else ca.DM(pr.openings.numeric(d)[0])
     X = pr.off + pr.scale * Xs  # broadcast over columns
     F = Phi.map(ni, "thread", 2)
-    ends = F(X[:, pr.starts.tolist()], pr.Y, pr.W, ca.repmat(eta, 1, ni))
+    ends = F(X[:, pr.starts.tolist()], pr.Y, W, ca.repmat(eta, 1, ni))
     g = ca.vec((ends - X[:, (pr.starts + 1).tolist()]) / pr.scale)
     rx = (X[0, :].T - pr.xm) / pr.sx
     rp = (X[2, :].T - pr.pm) / pr.sp
-    f = ca.sumsqr(rx) + ca.sumsqr(rp) + PRIOR * ca.sumsqr(eta)
-    diag = np.full(4 * nn + n_eta, 2 * PRIOR)
-    diag[:4 * nn] = 0.0
-    diag[0:4 * nn:4] = 2 * (pr.scale[0] / pr.sx) ** 2
-    diag[2:4 * nn:4] = 2 * (pr.scale[2] / pr.sp) ** 2
+    f = ca.sumsqr(rx) + ca.sumsqr(rp) + PRIOR * ca.sumsqr(Z[nx * nn:])
+    diag = np.full(nx * nn + n_par, 2 * PRIOR)
+    diag[:nx * nn] = 0.0
+    diag[0:nx * nn:nx] = 2 * (pr.scale[0] / pr.sx) ** 2
+    diag[2:nx * nn:nx] = 2 * (pr.scale[2] / pr.sp) ** 2
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
     H = ca.diag(ca.DM(diag)) * lam_f
     hess = ca.Function("nlp_hess_l", [Z, ca.MX.sym("p", 0), lam_f, lam_g], [ca.triu(H)],
                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     return {"x": Z, "f": f, "g": g}, hess, nn
+
+
+def _bounds(nx_nodes: int, n_eta: int, delay: tuple[float, bool]) -> np.ndarray:
+    """Upper and lower bounds (2, n) of the decision vector: |eta| <= ETA_MAX, d in [0, 0.1]."""
+    lo = np.concatenate([np.full(nx_nodes, -np.inf), np.full(n_eta, -ETA_MAX)])
+    hi = -lo
+    if delay[1]:
+        lo = np.append(lo, -delay[0] / DELAY_SCALE)
+        hi = np.append(hi, (DELAY_MAX - delay[0]) / DELAY_SCALE)
+    return np.vstack([lo, hi])
 
 
 def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows: int = 6,
@@ -213,69 +302,88 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     keys = list(keys or default_keys(rig))
     check_keys(rig, keys)
     start = {k: current_value(rig, k) for k in keys}
-    theta0 = np.array([start[k] or DEFAULT_FLOOR.get(k, 1.0) for k in keys])
-    Phi = interval_function(rig, keys, theta0, rec.dt)
+    pkeys = [k for k in keys if k != DELAY_KEY]  # log-scaled plant parameters
+    delay = (rig.file.valves.delay, DELAY_KEY in keys)
+    theta0 = np.array([start[k] or DEFAULT_FLOOR.get(k, 1.0) for k in pkeys])
+    Phi = interval_function(rig, pkeys, theta0, rec.dt)
     pr = _problem(rig, rec, n_windows)
-    nlp, hess, nn = _nlp(Phi, pr, len(keys))
+    nlp, hess, nn = _nlp(Phi, pr, len(pkeys), delay)
     opts = {"hess_lag": hess, "print_time": False,
             "ipopt": {"print_level": 0, "max_iter": max_iter, "tol": 1e-6,
                       "hessian_constant": "yes", "sb": "yes"}}
     S = ca.nlpsol("calibrate", "ipopt", nlp, opts)
-    z0 = np.concatenate([_initial_nodes(pr, rec).ravel(order="F"), np.zeros(len(keys))])
-    lbx = np.concatenate([np.full(4 * nn, -np.inf), np.full(len(keys), -ETA_MAX)])
-    sol = S(x0=z0, lbg=0, ubg=0, lbx=lbx, ubx=-lbx)
-    z = np.array(sol["x"]).ravel()
-    eta = z[4 * nn:]
-    theta = theta0 * np.exp(eta)
-    X = pr.off[:, None] + pr.scale[:, None] * z[:4 * nn].reshape(4, nn, order="F")
-    se, corr = _standard_errors(Phi, pr, X, eta, theta)
+    nz = pr.nx * nn
+    z0 = np.concatenate([_initial_nodes(pr, rec).ravel(order="F"),
+                         np.zeros(len(pkeys) + int(delay[1]))])
+    lb, ub = _bounds(nz, len(pkeys), delay)
+    z = np.array(S(x0=z0, lbg=0, ubg=0, lbx=lb, ubx=ub)["x"]).ravel()
+    par = z[nz:]
+    d = delay[0] + DELAY_SCALE * par[-1] if delay[1] else delay[0]
+    fitted = dict(zip(pkeys, theta0 * np.exp(par[:len(pkeys)])), **({DELAY_KEY: d} if delay[1] else {}))
+    X = pr.off[:, None] + pr.scale[:, None] * z[:nz].reshape(pr.nx, nn, order="F")
+    sd, corr = _standard_errors(Phi, pr, X, par, delay, d)
+    unit = np.append(theta0 * np.exp(par[:len(pkeys)]), [DELAY_SCALE] * int(delay[1]))
+    se = dict(zip(pkeys + [DELAY_KEY] * int(delay[1]), unit * sd))
     res = {"x": float(np.sqrt(np.mean((X[0] - pr.xm) ** 2))),
            "p_s": float(np.sqrt(np.mean((X[2] - pr.pm) ** 2)))}
-    return FitResult(keys, {k: float(v) for k, v in zip(keys, theta)}, start,
-                     {k: float(v) for k, v in zip(keys, se)}, corr, res,
+    order = pkeys + [DELAY_KEY] * int(delay[1])
+    perm = [order.index(k) for k in keys]
+    return FitResult(keys, {k: float(fitted[k]) for k in keys}, start,
+                     {k: float(se[k]) for k in keys}, corr[np.ix_(perm, perm)], res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
-                     len(pr.node_samples) - len(pr.starts), time.process_time() - c0)
+                     len(pr.node_samples) - len(pr.starts), time.process_time() - c0,
+                     bool(S.stats()["success"]))
 
 
-def _standard_errors(Phi: ca.Function, pr: _Problem, X: np.ndarray, eta: np.ndarray,
-                     theta: np.ndarray):
-    """Standard errors and correlations of theta from the condensed Gauss-Newton matrix:
-    dX_k/d(X_window, eta) by the recursion M_k+1 = A_k M_k + [0 B_k] along each window."""
-    ne, ni = len(eta), len(pr.starts)
-    A, B = _interval_jacobians(Phi, pr, X, eta)
+def _standard_errors(Phi: ca.Function, pr: _Problem, X: np.ndarray, par: np.ndarray,
+                     delay: tuple[float, bool], d: float):
+    """Standard deviations and correlations of the decision parameters (eta, [eta_d]) from the
+    condensed Gauss-Newton matrix: dX_k/d(X_window, par) by the recursion
+    M_k+1 = A_k M_k + [0 B_k] along each window."""
+    nx, ni, npar = pr.nx, len(pr.starts), len(par)
+    A, B = _interval_jacobians(Phi, pr, X, par, delay, d)
     nwin = len(pr.node_samples) - ni
     starts = {int(k): i for i, k in enumerate(pr.starts)}
-    Jr = np.zeros((2 * len(pr.node_samples), 4 * nwin + ne))
+    Jr = np.zeros((2 * len(pr.node_samples), nx * nwin + npar))
     win, M = -1, None
     for k in range(len(pr.node_samples)):
         if k - 1 not in starts:  # the first node of a window
             win += 1
-            M = np.hstack([np.eye(4), np.zeros((4, ne))])
+            M = np.hstack([np.eye(nx), np.zeros((nx, npar))])
         for j, (row, s) in enumerate(((0, pr.sx), (2, pr.sp))):
-            Jr[2 * k + j, 4 * win:4 * win + 4] = M[row, :4] / s
-            Jr[2 * k + j, 4 * nwin:] = M[row, 4:] / s
+            Jr[2 * k + j, nx * win:nx * win + nx] = M[row, :nx] / s
+            Jr[2 * k + j, nx * nwin:] = M[row, nx:] / s
         if k in starts:
             i = starts[k]
-            M = A[i] @ M + np.hstack([np.zeros((4, 4)), B[i]])
+            M = A[i] @ M + np.hstack([np.zeros((nx, nx)), B[i]])
     res = np.concatenate([(X[0] - pr.xm) / pr.sx, (X[2] - pr.pm) / pr.sp])
     s2 = float(res @ res) / max(len(res) - Jr.shape[1], 1)
-    cov = s2 * np.linalg.pinv(Jr.T @ Jr)[4 * nwin:, 4 * nwin:]
+    cov = s2 * np.linalg.pinv(Jr.T @ Jr)[nx * nwin:, nx * nwin:]
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     inv = np.where(sd > 0, 1.0 / np.where(sd > 0, sd, 1.0), 0.0)
-    corr = cov * np.outer(inv, inv)
-    return theta * sd, corr
+    return sd, cov * np.outer(inv, inv)
 
 
-def _interval_jacobians(Phi: ca.Function, pr: _Problem, X: np.ndarray, eta: np.ndarray):
-    """A_i = dPhi/dX (ni, 4, 4), B_i = dPhi/deta (ni, 4, ne) at the solution."""
-    ne, ni = len(eta), len(pr.starts)
-    Xs, E = ca.MX.sym("X", 4), ca.MX.sym("e", ne)
+def _interval_jacobians(Phi: ca.Function, pr: _Problem, X: np.ndarray, par: np.ndarray,
+                        delay: tuple[float, bool], d: float):
+    """A_i = dPhi/dX (ni, nx, nx), B_i = dPhi/d(eta, [eta_d]) (ni, nx, npar) at the solution;
+    the delay's column through the openings: dPhi/dW dW/dd DELAY_SCALE."""
+    nx, ni = pr.nx, len(pr.starts)
+    ne = len(par) - int(delay[1])
+    Xs, E = ca.MX.sym("X", nx), ca.MX.sym("e", ne)
     Ys, Ws = ca.MX.sym("Y", *Phi.size_in(1)), ca.MX.sym("W", *Phi.size_in(2))
     out = Phi(Xs, Ys, Ws, E)
-    J = ca.Function("J", [Xs, Ys, Ws, E], [ca.jacobian(out, Xs), ca.jacobian(out, E)])
-    A, B = J.map(ni, "thread", 2)(X[:, pr.starts], pr.Y, pr.W, np.repeat(eta[:, None], ni, 1))
-    A = np.array(A).reshape(4, ni, 4).transpose(1, 0, 2)
-    B = np.array(B).reshape(4, ni, ne).transpose(1, 0, 2)
+    J = ca.Function("J", [Xs, Ys, Ws, E], [ca.jacobian(out, Xs), ca.jacobian(out, E),
+                                           ca.jacobian(out, Ws)])
+    W, dW = pr.openings.numeric(d)
+    A, B, JW = J.map(ni, "thread", 2)(X[:, pr.starts], pr.Y, W, np.repeat(par[:ne, None], ni, 1))
+    A = np.array(A).reshape(nx, ni, nx).transpose(1, 0, 2)
+    B = np.array(B).reshape(nx, ni, ne).transpose(1, 0, 2)
+    if delay[1]:
+        nw = Phi.size_in(2)[0] * INTERVAL
+        JW = np.array(JW).reshape(nx, ni, nw).transpose(1, 0, 2)
+        dWi = dW.reshape(dW.shape[0], ni, INTERVAL).transpose(1, 2, 0).reshape(ni, nw)
+        B = np.concatenate([B, DELAY_SCALE * np.einsum("inw,iw->in", JW, dWi)[:, :, None]], 2)
     return A, B
 
 
@@ -303,7 +411,12 @@ def _table_span(lines: list[str], header: str, pipe: str | None = None) -> tuple
 def fitted_model_text(text: str, values: dict) -> str:
     """The model file's text with the fitted values written in (comments kept)."""
     lines = text.split("\n")
+    if DELAY_KEY in values and not any(ln.strip() == "[valves]" for ln in lines):
+        lines += ["", "[valves]"]
     for key, v in values.items():
+        if key == DELAY_KEY:
+            lines = _set_key(lines, *_table_span(lines, "[valves]"), "delay", v)
+            continue
         if key in ("damping", "friction"):
             span = _table_span(lines, "[air_spring]")
         elif key == "polytropic_exponent":

@@ -3,6 +3,11 @@
 Columns (SI): t (s, uniform), y (base displacement, m), x (sprung mass from its static position,
 m), p_s (air-spring gauge pressure, Pa), valves (integer bitmask of the OPEN pipes, bit 0 = the
 model file's first pipe). A bad file is one line (SignalError, exit 2).
+
+The valves column is what the board commanded at each sample; the valves act `[valves] delay`
+later (the same delay the loop's plant applies to a command). The plant's openings are the
+column's openings shifted by the delay, linear between samples as the fixed-step plant ramps
+them within a step (`delayed_openings`); `pneugen calibrate --fit valve_delay` fits the delay.
 """
 
 from __future__ import annotations
@@ -46,6 +51,17 @@ def openings(rig: Rig, valves: np.ndarray) -> np.ndarray:
     for j in range(len(rig.pipes)):
         w[:, j] = (np.asarray(valves, int) >> j) & 1
     return w
+
+
+def delayed_openings(rig: Rig, valves: np.ndarray, dt: float, delay: float) -> np.ndarray:
+    """`openings` of the mask acting `delay` s after it was recorded: w(t_k) = the openings at
+    t_k - delay, linear between samples (any delay >= 0, not only whole samples), the first
+    sample's before the record starts."""
+    w = openings(rig, valves)
+    if delay <= 0:
+        return w
+    k = np.arange(len(w)) - delay / dt
+    return np.column_stack([np.interp(k, np.arange(len(w)), w[:, j]) for j in range(w.shape[1])])
 
 
 def read_recording(path: str | Path, n_pipes: int) -> Recording:
@@ -99,12 +115,16 @@ def write_recording(path: str | Path, rec: Recording) -> Path:
 
 
 def synthesize(rig: Rig, t: np.ndarray, y: np.ndarray, yd: np.ndarray, valves: np.ndarray,
-               noise_x: float = 0.0, noise_p: float = 0.0, seed: int = 0) -> Recording:
+               noise_x: float = 0.0, noise_p: float = 0.0, seed: int = 0,
+               delay: float | None = None) -> Recording:
     """A recording of `rig` (the fixed-step plant, `sim.plant`) from rest, with white noise of
-    the given standard deviations on x (m) and p_s (Pa)."""
+    the given standard deviations on x (m) and p_s (Pa); the valves act `delay` s after the
+    recorded mask (default the rig's [valves] delay)."""
     if not rig.physical:
         raise ValueError("synthesize needs a physical-form rig (flow != laminar on a pipe)")
-    xi = simulate_fixed(plant(rig, float(t[1] - t[0])), y, yd, openings(rig, valves))
+    dt = float(t[1] - t[0])
+    delay = rig.file.valves.delay if delay is None else delay
+    xi = simulate_fixed(plant(rig, dt), y, yd, delayed_openings(rig, valves, dt, delay))
     rng = np.random.default_rng(seed)
     x = xi[:, 0] + noise_x * rng.standard_normal(len(t))
     p = xi[:, 2] - rig.file.rig.atmospheric_pressure + noise_p * rng.standard_normal(len(t))

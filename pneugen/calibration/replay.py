@@ -1,5 +1,7 @@
-"""Replay: the model driven by a recording's base displacement and valve sequence, from the
-recorded initial state (x, p_s; at rest, p_r = p_s), compared with the recorded x and p_s."""
+"""Replay: the model driven by a recording's base displacement and valve sequence (acting the
+model file's [valves] delay after the recorded mask, `recording.delayed_openings`), from the
+recorded initial state (x, p_s; at rest, p_r = p_s, an inertive pipe's column at rest),
+compared with the recorded x and p_s."""
 
 from __future__ import annotations
 
@@ -7,9 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.plant import equilibrium
 from ..model.rigfile import Rig
 from ..sim.plant import plant, simulate_fixed
-from .recording import Recording, openings
+from .recording import Recording, delayed_openings
 
 
 @dataclass(frozen=True)
@@ -29,10 +32,11 @@ class ReplayResult:
                 "relative_error_p_s": self.rms_error_p_s / self.rms_p_s}
 
 
-def plant_parameter(rig: Rig, valves: np.ndarray) -> np.ndarray:
-    """The plant's parameter per sample for a valve bitmask: the openings of a physical rig,
-    the sum of the open C_j (Eq. 2) of a laminar one."""
-    w = openings(rig, valves)
+def plant_parameter(rig: Rig, valves: np.ndarray, dt: float = 1.0, delay: float = 0.0
+                    ) -> np.ndarray:
+    """The plant's parameter per sample for a valve bitmask acting `delay` s late: the
+    openings of a physical rig, the sum of the open C_j (Eq. 2) of a laminar one."""
+    w = delayed_openings(rig, valves, dt, delay)
     if rig.physical:
         return w
     return w[:, :-1] @ np.array([p.restriction for p in rig.pipes])
@@ -41,9 +45,11 @@ def plant_parameter(rig: Rig, valves: np.ndarray) -> np.ndarray:
 def replay(rig: Rig, rec: Recording) -> ReplayResult:
     p_atm = rig.file.rig.atmospheric_pressure
     v0 = (rec.x[1] - rec.x[0]) / rec.dt
-    xi0 = np.array([rec.x[0], v0, rec.p_s[0] + p_atm, rec.p_s[0] + p_atm])
-    xi = simulate_fixed(plant(rig, rec.dt), rec.y, rec.ydot(), plant_parameter(rig, rec.valves),
-                        xi0)
+    xi0 = equilibrium(rig)
+    xi0[:4] = [rec.x[0], v0, rec.p_s[0] + p_atm, rec.p_s[0] + p_atm]
+    xi0[5::2] = rec.p_s[0] + p_atm  # an inertive pipe's node at the spring's pressure
+    W = plant_parameter(rig, rec.valves, rec.dt, rig.file.valves.delay)
+    xi = simulate_fixed(plant(rig, rec.dt), rec.y, rec.ydot(), W, xi0)
     x, p = xi[:, 0], xi[:, 2] - p_atm
 
     def rms(a):
