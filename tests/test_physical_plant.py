@@ -11,7 +11,8 @@ import pytest
 
 from pneugen.errors import ModelFileError
 from pneugen.model.rigfile import load_rig, parse_rig
-from pneugen.sim.plant import plant, simulate_fixed, simulate_reference, valve_inputs
+from pneugen.sim.native import native
+from pneugen.sim.plant import _sample_step, plant, simulate_fixed, simulate_reference, valve_inputs
 
 from .helpers import ROOT, run_cli
 
@@ -98,3 +99,19 @@ def test_simulate_runs_the_physical_model_file(tmp_path):
     assert set(obj["modes"]) == {"scheduled", "passive:optimal"}
     assert obj["modes"]["scheduled"]["switch_times"] == [1.0]
     assert all(not m for m in obj["assumptions"].values()), obj["assumptions"]
+
+
+def test_the_compiled_step_is_the_virtual_machines(prig, tmp_path):
+    """sim.native: the step compiled to C (a long run's, `Plant.runner`) gives the virtual
+    machine's results to round-off; a short run stays in the virtual machine."""
+    pl = plant(prig, 1 / FS)
+    fast = native(_sample_step(pl.rhs, pl.fJ, pl.dt, pl.substeps, pl.newton, ca.MX), tmp_path)
+    if fast is None:
+        pytest.skip("no host gcc")
+    t, y, yd, _ = _harmonic(1e-3, 3.2, 1.5)
+    W = valve_inputs(prig, np.zeros(len(t)), np.where(t < 0.7, 0, 1)).T
+    args = (pl.x0, y[None, :-1], yd[None, :-1], y[None, 1:], yd[None, 1:], W[:, :-1], W[:, 1:])
+    a = np.array(pl.step.mapaccum(len(t) - 1)(*args))
+    b = np.array(fast.mapaccum(len(t) - 1)(*args))
+    assert np.max(np.abs(a - b) / np.ptp(a, axis=1, keepdims=True)) < 1e-11
+    assert pl.runner(100) is pl.step

@@ -7,8 +7,9 @@ the library computes the same operations as CasADi's virtual machine: the result
 round-off (about 1e-14 relative over a 3 s run, tests/test_physical_plant.py). Double only: `casadi.external` on a
 float build crashes the process (docs/codegen.md, toolchain facts).
 
-No host gcc (or PNEUGEN_NATIVE=0 in the environment): None, and callers keep the virtual
-machine. A compiler that fails is a one-line PneugenError (`toolchain.run`).
+No host gcc, PNEUGEN_NATIVE=0 in the environment, or a cache folder that cannot be created:
+None, and callers keep the virtual machine. A compiler that fails is a one-line PneugenError
+(`toolchain.run`).
 """
 
 from __future__ import annotations
@@ -47,7 +48,10 @@ def native(fn: ca.Function, cache: Path | None = None) -> ca.Function | None:
         key = hashlib.sha256(src.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
         out = Path(cache or CACHE) / key / f"lib{name}.so"
         if not out.exists():
-            out.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                out.parent.mkdir(parents=True, exist_ok=True)
+            except OSError:  # e.g. an installed, read-only tree: stay in the virtual machine
+                return None
             part = out.with_name(f"{out.name}.{os.getpid()}.tmp")
             run([shutil.which("gcc"), *FLAGS, str(src), "-lm", "-o", str(part)],
                 f"compiling {name} (sim.native)")
