@@ -248,6 +248,16 @@ class StateLayout:
 LAYOUT = StateLayout()  # the law with its own observer, covariance propagated
 
 
+def applied_config(mask, valves):
+    """The configuration whose valve mask is `mask` (SX or a number), or -1: `mask` is none of
+    `valves` (e.g. -1: nothing reported, or all shut without `[valves] allow_closed`). What the
+    law and the board front end follow as the configuration at the valves (`step`'s `applied`)."""
+    out = -1.0
+    for k in range(len(valves) - 1, -1, -1):
+        out = ca.if_else(mask == float(valves[k]), float(k), out)
+    return out
+
+
 def _sel(idx, values):
     """values[idx] for a symbolic integer idx (if_else chain; values: numbers or SX of one
     shape)."""
@@ -450,14 +460,19 @@ class TransientLaw:
         return st
 
     # ------------------------------------------------------------------------------- the step
-    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready, shared=None):
+    def step(self, X, f_hat, valid, x_meas, p_meas, ref, mod2, ready, shared=None,
+             applied=-1.0):
         """One sample (SX). X: state; x_meas: LVDT displacement (m), p_meas: spring gauge pressure
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
         shared: the base-motion observer's update (`observer.ObserverUpdate`), required with
         `[controller] shared_observer`: the law then takes xi from it and w from its y through
         the tone filter (`_tone_update`) instead of running its own filter (x_meas, p_meas and
-        ref are then unused). Returns (state_next, configuration index, diagnostics (healthy,
-        nis, J_stay))."""
+        ref are then unused). applied: the valve mask driven at this sample when it is not the
+        law's command (the firmware's safe valves during a fault): the command state then
+        follows it (`_gate`); a mask that is no configuration (-1: the default) leaves the
+        law's own command. Returns (state_next, configuration index commanded, diagnostics
+        (healthy, nis, J_stay)); the command does not depend on `applied`, the next state
+        does."""
         z, Pm, g = self._unpack(X)
         omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
         c1, s1, Pis = self._forced(omega)
@@ -483,18 +498,16 @@ class TransientLaw:
             J_noise = _sel(target, noise)
         want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
                                   J_noise)
-        cmd_n, prev_n, since_n, tokens_n, applied = self._gate(g, want, target, valid, ready,
-                                                               healthy)
+        command, track, acting = self._gate(g, want, target, valid, ready, healthy, applied)
         if self.shared:
             obs_next = [zu[4], zu[5]]
         elif self.observer == "steady":
-            obs_next = [self._predict_state(zu, Pis, c1, s1, applied), self._age_next]
+            obs_next = [self._predict_state(zu, Pis, c1, s1, acting), self._age_next]
         else:
-            zp, Pp = self._predict(zu, Pu, Pis, c1, s1, applied)
+            zp, Pp = self._predict(zu, Pu, Pis, c1, s1, acting)
             obs_next = [zp, *[Pp[i, j] for i, j in _tri_index()]]
-        state_next = ca.vertcat(*obs_next, *pst, cmd_n, prev_n, since_n, tokens_n, nis_f,
-                                healthy_for)
-        return state_next, cmd_n, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+        state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for)
+        return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
     def _unpack(self, X):
         """(observer state z, its covariance P, the named scalars) of the law's state; steady:
@@ -673,9 +686,12 @@ class TransientLaw:
                                        best, cmd))
         return ca.if_else(healthy, want_t, target), J_stay
 
-    def _gate(self, g, want, target, valid, ready, healthy):
-        """Whether the move happens (gap, token bucket, a valid estimate), and the command
-        state after it; `applied`: the configuration acting at the valves."""
+    def _gate(self, g, want, target, valid, ready, healthy, applied=-1.0):
+        """(the command, [cmd, prev, since, tokens] next, the configuration acting over the next
+        sample): whether the move happens (gap, token bucket, a valid estimate). The command
+        state follows the configuration at the valves: the command, or `applied` (a valve mask)
+        where that is a configuration; a move there that the law did not command (an override)
+        costs no token, and the gap runs from it."""
         d = self.d
         cmd, since = g["cmd"], g["since"]
         tokens = ca.fmin(g["tokens"] + d.token_rate, d.burst)
@@ -690,12 +706,15 @@ class TransientLaw:
                           ca.logic_and(free, ca.logic_or(ca.logic_and(valid > 0.5, ready > 0.5),
                                                          shut)))
         switch = ca.logic_and(gate, want != cmd)
-        cmd_n = ca.if_else(switch, want, cmd)
-        prev_n = ca.if_else(switch, cmd, g["prev"])
-        since_n = ca.if_else(switch, 0.0, ca.fmin(since + 1.0, 1e9))
-        tokens_n = ca.if_else(switch, tokens - 1.0, tokens)
-        applied = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
-        return cmd_n, prev_n, since_n, tokens_n, applied
+        command = ca.if_else(switch, want, cmd)
+        a = applied_config(applied, [c.valves for c in d.configs])
+        cmd_n = ca.if_else(a >= 0.0, a, command)  # at the valves (= command unless overridden)
+        moved = cmd_n != cmd
+        prev_n = ca.if_else(moved, cmd, g["prev"])
+        since_n = ca.if_else(moved, 0.0, ca.fmin(since + 1.0, 1e9))
+        tokens_n = ca.if_else(ca.logic_and(switch, cmd_n == want), tokens - 1.0, tokens)
+        acting = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
+        return command, [cmd_n, prev_n, since_n, tokens_n], acting
 
     def _predict(self, zu, Pu, Pis, c1, s1, applied):
         """4. observer prediction to the next sample under the configuration that acts."""
@@ -719,23 +738,27 @@ class TransientLaw:
         w_n = _rotate(w, c1, s1)
         return ca.vertcat(xi + ca.mtimes(Pi_a, w_n), w_n)
 
-    def step_function(self, name: str = "pneugen_transient_step", front=None) -> ca.Function:
-        """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready[, update]) -> (state_next,
-        config, diag) as a CasADi SX Function. front: the board's front end
-        (`control.board.BoardFront`) whose observer the law shares: its packed update
-        (`BoardFront.pack_update`) is one more input, "update" (required when the law shares
-        the observer)."""
+    def step_function(self, name: str = "pneugen_transient_step", applied: bool = False,
+                      front=None) -> ca.Function:
+        """(state, f_hat, valid, x_meas, p_meas, ref (2), mod2, ready[, update][, applied]) ->
+        (state_next, config, diag) as a CasADi SX Function; applied: the valve mask at the
+        valves is the last input (`step`; what the C is generated with); front: the board's
+        front end (`control.board.BoardFront`) whose observer the law shares: its packed update
+        (`BoardFront.pack_update`) is an input, "update" (required when the law shares it)."""
         X = ca.SX.sym("state", self.layout.size)
         f, v, xm, pm, rd = (ca.SX.sym(n) for n in ("f_hat", "valid", "x_meas", "p_meas", "ready"))
         ref = ca.SX.sym("ref", 2)
         m = ca.SX.sym("mod2", len(self.paper.coefficient_vector()))
-        ins = [X, f, v, xm, pm, ref, m, rd]
-        names = ["state", "f_hat", "valid", "x_meas", "p_meas", "ref", "mod2", "ready"]
+        ins, names = [X, f, v, xm, pm, ref, m, rd], ["state", "f_hat", "valid", "x_meas",
+                                                     "p_meas", "ref", "mod2", "ready"]
         shared = None
         if front is not None:
             u = ca.SX.sym("update", front.update_size)
             ins, names, shared = ins + [u], names + ["update"], front.unpack_update(u)
-        outs = ca.cse(list(self.step(*ins[:8], shared)))  # common subexpressions
+        a = ca.SX.sym("applied") if applied else -1.0
+        outs = ca.cse(list(self.step(*ins[:8], shared=shared, applied=a)))
+        if applied:
+            ins, names = ins + [a], names + ["applied"]
         return ca.Function(name, ins, outs, names, ["state_next", "config", "diag"])
 
     def restrictions(self) -> np.ndarray:
