@@ -3,7 +3,8 @@ measured step image against the budgets (targets that are met, ceilings for thos
 
 import pytest
 
-from pneugen.budgets import CODEGEN, CODEGEN_CEILING, CODEGEN_CEILING_TRANSIENT, verdict
+from pneugen.budgets import (CODEGEN, CODEGEN_CEILING, CODEGEN_CEILING_TRANSIENT, STEP,
+                             step_limits, verdict)
 from pneugen.codegen.cost import (FORBIDDEN, callgrind_calls, cost_report, parse_map,
                                   stack_depth)
 from pneugen.errors import PneugenError
@@ -118,6 +119,8 @@ def test_step_image_is_clean_and_within_ceilings(harmonic_cost):
     lim = CODEGEN_CEILING_TRANSIENT
     assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= lim["code_bytes"]
     assert s["m4_ram_with_stack_bytes"] <= lim["ram_bytes"]
+    # issue 13's step budget (16 KiB) where it is met, else its regression ceiling
+    assert s["m4_code_bytes"] + s["m4_rodata_bytes"] <= step_limits("harmonic")["code_bytes"]
     names = {r["function"] for r in rep["functions"]}
     # the model file's board front end: its input and output pieces contain the estimator's
     assert names == {"pneugen_front_input", "pneugen_est_update", "pneugen_est_evaluate",
@@ -176,3 +179,22 @@ def test_bench_codegen_cli(tmp_path):
     assert res["sil_loop"]["speedup"] > 0 and res["generate_clean_seconds"] > 0
     assert set(res["cost"]) == {"harmonic", "chirp"}
     assert (tmp_path / "codegen.md").exists()
+
+
+def test_step_budget_lines_of_the_firmware_report(harmonic_cost):
+    """`pneugen firmware report` prints the step against issue 13's budget (3,000 instructions
+    per sample, 16 KiB of code incl. constants) per estimator kind; the step code it measures is
+    the step image of the cost report."""
+    from pneugen.firmware.report import step_checks, step_code
+
+    sc = step_code(ROOT / "generated")
+    s = harmonic_cost["step"]
+    assert sc["code_bytes"] == s["m4_code_bytes"] + s["m4_rodata_bytes"]
+    rep = {"instructions": {"harmonic": {"max": 2999, "step": sc},
+                            "chirp": {"max": 3001, "step": dict(sc, code_bytes=STEP["code_bytes"])}}}
+    lines = {what: (ok, fig) for what, ok, fig in step_checks(rep)}
+    assert lines["harmonic step <= 3000 instructions per sample (PIL, max; issue 13)"][0]
+    assert not lines["chirp step <= 3000 instructions per sample (PIL, max; issue 13)"][0]
+    ok, fig = lines["harmonic step code incl. constants <= 16384 B (issue 13)"]
+    assert ok == (sc["code_bytes"] <= 16384) and f"{sc['code_bytes']} B" in fig
+    assert lines["chirp step code incl. constants <= 16384 B (issue 13)"][0]

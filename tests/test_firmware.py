@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pneugen.budgets import FIRMWARE, FIRMWARE_CEILING, instruction_budget, instruction_ceiling
+from pneugen.budgets import (FIRMWARE, FIRMWARE_CEILING, instruction_budget, instruction_ceiling,
+                             step_limits)
 from pneugen.codegen.cost import FORBIDDEN
 from pneugen.codegen.generate import model_sources
 from pneugen.errors import ModelFileError, PneugenError
@@ -120,6 +121,9 @@ def test_pil_equals_sil_through_the_board_front_end(rig, images, name, tmp_path)
     assert st["pil"] == st["sil"] and len(st["pil"]) >= 2, st
     law = rig.file.controller.law
     assert v["instructions_per_step"]["max"] <= instruction_ceiling(law)["harmonic"]
+    # issue 13's step budget (3,000 per sample) where met, else its regression ceiling
+    lim = step_limits(rig.estimator.kind)["instructions_per_sample"]
+    assert v["instructions_per_step"]["max"] <= lim
 
 
 def test_pil_sil_python_same_valves_base_short(rig, images):

@@ -226,7 +226,7 @@ def test_steady_gain_observer_equals_the_propagated_one_after_convergence(rig):
             ob = BaseMotionObserver(rig, [p.restriction for p in rig.pipes],
                                     dataclasses.replace(rig.file.estimator, observer_gain=gain),
                                     initial_config=k)
-            assert ob.size == (9 if gain == "steady" else 28)
+            assert ob.size == (7 if gain == "steady" else 28)
             out[gain], _ = ob.run(x_meas, p_meas, controller_reference(rig), np.full(len(r.x), k))
         late = r.t >= 8.0
         scale = np.sqrt(np.mean(r.y[late] ** 2))

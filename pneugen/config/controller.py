@@ -74,7 +74,8 @@ class ControllerConfig:
                                       "observer (control/observer.py, the one the board's "
                                       "estimator reads) and the excitation phasor from a tone "
                                       "filter on its y_hat, instead of running the law's own "
-                                      "Kalman filter of (xi, w) with a propagated covariance")
+                                      "Kalman filter of (xi, w) (cheaper, worse in the closed "
+                                      "loop: docs/laws.md)")
     observer_tone_time: float = param("s", in_range(0.005, 2.0), default=0.1,
                                       doc="transient law, shared observer: time constant of the "
                                           "tone filter that follows the excitation phasor w in "

@@ -76,12 +76,13 @@ class EstimatorConfig:
                                                  "estimated p_s - p_r (the linearised "
                                                  "pressure equalisation is not trusted)")
 
-    observer_gain: str = param("", one_of(*GAINS), default="steady",
-                               doc="observer: 'steady': the steady-state Kalman gain of the "
-                                   "configuration acting (precomputed per configuration, the "
-                                   "discrete Riccati equation; 7 numbers of state); "
-                                   "'propagated': the covariance is propagated every sample "
-                                   "(28 numbers of state, about 10 times the operations)")
+    observer_gain: str = param("", one_of(*GAINS), default="propagated",
+                               doc="observer: 'propagated': the covariance is propagated every "
+                                   "sample (28 numbers of state); 'steady': the steady-state "
+                                   "Kalman gain of the configuration acting (precomputed per "
+                                   "configuration, the discrete Riccati equation; 7 numbers of "
+                                   "state, a quarter of the operations; worse after valve moves: "
+                                   "docs/laws.md)")
 
     move_settle: float = param("s", in_range(0.0, 1.0), default=0.1,
                                doc="observer source: after a valve move no window starts for "

@@ -15,16 +15,17 @@ estimate of y:
 - the augmented system z = (xi, y, ydot) is discretised exactly (Van Loan: Ad = exp(Aa dt),
   Qd = int exp(Aa s) Qc exp(Aa s)^T ds), measured through H = rows (x, p_s), and observed by a
   Kalman filter. `[estimator] observer_gain`:
-  - "steady" (default): the steady-state gain K_c of the configuration c the state was last
-    propagated under (the discrete Riccati equation per configuration, `steady_filter`,
-    precomputed): z_u = z + K_c nu, z+ = Ad_c z_u; nis = nu^T S_c^-1 nu with the steady
-    innovation covariance S_c. State: z and c (7 numbers). The propagated filter converges to
-    it between moves (its covariance does not depend on the measurements), so the two differ
-    only in the first second after start-up and, briefly, after a move
-    (tests/test_observer.py);
-  - "propagated": the covariance is propagated (`kalman.measurement_update`, then
-    P+ = Ad_c P Ad_c^T + Qd_c; 28 numbers of state, about ten times the operations), and
-    `observer_move_uncertainty` can widen it at a move.
+  - "propagated" (default): the covariance is propagated (`kalman.measurement_update`, then
+    P+ = Ad_c P Ad_c^T + Qd_c; 28 numbers of state), and `observer_move_uncertainty` can widen
+    it at a move;
+  - "steady": the steady-state gain K_c of the configuration c the state was last propagated
+    under (the discrete Riccati equation per configuration, `steady_filter`, precomputed):
+    z_u = z + K_c nu, z+ = Ad_c z_u; nis = nu^T S_c^-1 nu with the steady innovation
+    covariance S_c. State: z and c (7 numbers), a quarter of the operations. The propagated
+    filter converges to it between moves (its covariance does not depend on the
+    measurements; tests/test_observer.py), but not after one: its gain in the ~20 samples
+    after a move is neither configuration's, and the re-armed estimator does worse on the
+    steady one (docs/laws.md, "Observers": chirp_down), hence the default.
   The steady state per configuration gives the error dynamics (I - K_c H) Ad_c and the
   white-equivalent noise of y_hat at f_tr (`y_noise`), the estimator's noise floor.
 
@@ -58,7 +59,6 @@ from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_v
 from .transient import P0, _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
-BIG = 1e9
 DESIGN_SHIFT = 1e-3  # 1/s: the Riccati equation is solved for Aa - shift I (marginal modes)
 
 
@@ -157,48 +157,6 @@ def steady_filter(d: ObserverDesign, k: int):
     return K, np.linalg.inv(S), 0.5 * (Pu + Pu.T), P
 
 
-MOVE_SAMPLES = 24  # after a move the gain follows the propagated filter's this many samples
-
-
-def gain_sequence(d: ObserverDesign, a: int, b: int, n: int = MOVE_SAMPLES) -> np.ndarray:
-    """(n, 15): the gain (12, row by row) and the innovation covariance's inverse (00, 01, 11)
-    of the propagated filter in the n updates after a move from configuration a (its steady
-    state) to b. With no move uncertainty the covariance does not depend on the measurements:
-    the sequence is the filter's own, exactly, for a move after the last one has settled."""
-    H = np.zeros((2, NZO))
-    H[0, 0] = H[1, 2] = 1.0
-    R = np.diag(d.Rm)
-    P = steady_filter(d, a)[2]
-    rows = []
-    for _ in range(n):
-        P = d.Ad[b] @ P @ d.Ad[b].T + d.Qd[b]
-        S = H @ P @ H.T + R
-        K = P @ H.T @ np.linalg.inv(S)
-        Si = np.linalg.inv(S)
-        rows.append(np.concatenate([K.ravel(), [Si[0, 0], Si[0, 1], Si[1, 1]]]))
-        P = (np.eye(NZO) - K @ H) @ P
-    return np.array(rows)
-
-
-def gain_table(d: ObserverDesign, n: int = MOVE_SAMPLES) -> np.ndarray:
-    """(15, rows): every configuration's steady gain (row c), then per move a -> b (a != b, in
-    the order of `_pair`) the n gains after it (`gain_sequence`)."""
-    nc = len(d.Ad)
-    rows = [np.concatenate([d.K[c].ravel(), [d.S_inv[c][0, 0], d.S_inv[c][0, 1],
-                                             d.S_inv[c][1, 1]]]) for c in range(nc)]
-    for a in range(nc):
-        for b in range(nc):
-            if a != b:
-                rows.extend(gain_sequence(d, a, b, n))
-    return np.array(rows).T
-
-
-def _pair(a, b, nc: int):
-    """The index of the move a -> b among the nc (nc - 1) moves (a != b), numbers or SX."""
-    return a * (nc - 1) + b - ca.if_else(b > a, 1.0, 0.0) if isinstance(a, ca.SX) else (
-        a * (nc - 1) + b - (1 if b > a else 0))
-
-
 def steady_gain(d: ObserverDesign, k: int) -> np.ndarray:
     """The steady-state Kalman gain (6x2) of configuration k (`steady_filter`)."""
     return steady_filter(d, k)[0]
@@ -227,25 +185,18 @@ class ObserverUpdate(NamedTuple):
     nis: object  # normalised innovation squared of this sample (SX; 0 if implausible)
     plausible: object  # the sample was used (SX)
     P_steady: tuple = ()  # "steady": per configuration, the constant covariance after the update
-    prev: object = None  # "steady": the configuration before the last move (SX)
-    age: object = None  # "steady": updates since the last move (SX)
 
 
 class BaseMotionObserver:
     """The observer for one rig and one set of configurations (the law's): a Kalman filter of
-    z = (xi, y, ydot), per `[estimator] observer_gain` with precomputed gains (state: z, the
-    configuration before the last move, samples since it, the configuration last propagated:
-    9 numbers) or its covariance propagated (z, 21, the configuration: 28)."""
+    z = (xi, y, ydot), with the steady-state gain of the configuration acting (state: z, the
+    configuration last propagated: 7 numbers) or its covariance propagated (21 more), per
+    `[estimator] observer_gain`."""
 
     def __init__(self, rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
                  sample_rate: float | None = None, initial_config: int = 0):
         self.d = design(rig, restrictions, cfg, sample_rate)
         self.initial_config = int(initial_config)
-        if self.steady:
-            tab = gain_table(self.d)
-            self._gains = ca.interpolant("pneugen_observer_gains", "linear",
-                                         [np.arange(tab.shape[1], dtype=float)],
-                                         tab.ravel(order="F"), {"lookup_mode": ["exact"]})
 
     @property
     def steady(self) -> bool:
@@ -253,32 +204,12 @@ class BaseMotionObserver:
 
     @property
     def size(self) -> int:
-        # z, (its covariance | the configuration before the last move, samples since it,) the
-        # configuration last propagated (last: the front end reads it there)
-        return NZO + (2 if self.steady else len(_tri())) + 1
+        # z, (its covariance,) the configuration last propagated
+        return NZO + (0 if self.steady else len(_tri())) + 1
 
     def initial_state(self) -> list[float]:
-        c = float(self.initial_config)
-        mid = [c, BIG] if self.steady else [float(P0[i]) if i == j else 0.0 for i, j in _tri()]
-        return [0.0] * NZO + mid + [c]
-
-    def gains(self, prev, age, last):
-        """(K (6x2), S^-1 (2x2)) (SX): the steady gain of `last` or, `age` samples after a move
-        from `prev` to `last`, the propagated filter's gain then (`gain_table`)."""
-        nc = len(self.d.Ad)
-        import os
-        mode = os.environ.get("BMO_MODE", "table")
-        if mode == "lag":
-            c = ca.if_else(age < float(os.environ.get("BMO_LAG", "10")), prev, last)
-            return _sel_mat(c, self.d.K), _sel_mat(c, self.d.S_inv, symmetric=True)
-        if mode == "plain":
-            return _sel_mat(last, self.d.K), _sel_mat(last, self.d.S_inv, symmetric=True)
-        j = ca.fmin(age, MOVE_SAMPLES - 1.0)
-        idx = ca.if_else(prev == last, last, nc + _pair(prev, last, nc) * MOVE_SAMPLES + j)
-        out = self._gains(idx)
-        K = ca.reshape(out[0:12], 2, NZO).T
-        S_inv = ca.vertcat(ca.horzcat(out[12], out[13]), ca.horzcat(out[13], out[14]))
-        return K, S_inv
+        cov = [] if self.steady else [float(P0[i]) if i == j else 0.0 for i, j in _tri()]
+        return [0.0] * NZO + cov + [float(self.initial_config)]
 
     def update(self, X, x_meas, p_meas, ref):
         """Measurement update (SX): (ObserverUpdate, y_hat (m), ydot_hat (m/s)). x_meas: LVDT
@@ -286,11 +217,11 @@ class BaseMotionObserver:
         d = self.d
         last = X[-1]
         if self.steady:
-            prev, age = X[NZO], X[NZO + 1]
-            K, S_inv = self.gains(prev, age, last)
+            K = _sel_mat(last, d.K)
+            S_inv = _sel_mat(last, d.S_inv, symmetric=True)
             zu, nis, plaus = steady_update(X[0:NZO], x_meas, p_meas, ref, K, S_inv, d.x_limit,
                                            d.p_limit)
-            upd = ObserverUpdate(zu, None, last, nis, plaus, d.P_post, prev, age)
+            upd = ObserverUpdate(zu, None, last, nis, plaus, d.P_post)
         else:
             z, P = X[0:NZO], unpack_cov(X[NZO:NZO + len(_tri())])
             zu, Pu, nis, plaus = measurement_update(z, P, x_meas, p_meas, ref, d.Rm, d.x_limit,
@@ -304,11 +235,9 @@ class BaseMotionObserver:
         variance grows by (move_uncertainty (p_s - p_r))^2."""
         zu, Pu, last = upd[:3]
         F = _sel_mat(config, self.d.Ad)
-        moved = config != last
         if Pu is None:
-            prev = ca.if_else(moved, last, upd.prev)
-            age = ca.if_else(moved, 0.0, ca.fmin(upd.age + 1.0, BIG))
-            return ca.vertcat(ca.mtimes(F, zu), prev, age, config)
+            return ca.vertcat(ca.mtimes(F, zu), config)
+        moved = config != last
         dp = self.d.move_uncertainty * (zu[2] - zu[3])
         Pm = ca.SX(Pu)
         Pm[3, 3] = Pu[3, 3] + ca.if_else(moved, dp * dp, 0.0)

@@ -18,7 +18,12 @@ Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_
   Lyapunov matrix of A_t for the weight x^2 (J = integral of the free response's x^2 in mm^2 s);
 - an observer (Kalman filter) of z = (xi, w): xi from the LVDT (x) and the spring pressure (p_s),
   w a harmonic exosystem rotating at the estimated frequency. With w harmonic the discretisation
-  is exact: xi+ = Ad xi + (Pi R - Ad Pi) w, w+ = R w, R the rotation by omega dt;
+  is exact: xi+ = Ad xi + (Pi R - Ad Pi) w, w+ = R w, R the rotation by omega dt. Its gain
+  (`[controller] observer_gain`): "steady" (default), the steady-state gain of the configuration
+  acting at the estimated frequency, precomputed on a grid of frequencies and interpolated
+  (`gain_table`, `steady_filter`); or "propagated", the covariance propagated every sample. Or
+  none of its own (`shared_observer`): xi from the board's base-motion observer and w from a
+  tone filter on its y_hat (`_tone_update`; docs/laws.md, "Observers", why it is off);
 - the decision, every sample: predict the state when a command would act (after the valve delay,
   under the current configuration), then for every c the state `horizon` later, and its J.
   Stay, unless some c cuts J by `band`; once J is below `free_threshold` of the forced response's
@@ -27,7 +32,8 @@ Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_
   before the start-up reading;
 - a health monitor: the normalised innovation squared (NIS) of the observer, low-pass filtered;
   above `observer_nis_limit`, or on an implausible sensor sample, the observer is declared
-  diverged: its covariance is reset and the valves follow the paper's law until it has been
+  diverged: its covariance is reset (steady gains: its innovation test pauses for
+  STEADY_GRACE) and the valves follow the paper's law until it has been
   healthy for `observer_recover_time`.
 
 The step is a CasADi SX function (the reference in double, `pneugen generate` emits it as float
