@@ -32,11 +32,24 @@ def test_report_regenerates_every_figure_table_and_claim(tmp_path, rig):
     md = (tmp_path / "report.md").read_text()
     for fig in ("fig2_transmissibility.png", "fig3_parameters.png", "fig4a_mass.png",
                 "mass/figure4b.png", "fig10_transients.png", "loop/fig8_c0.png",
-                "loop/fig9_c0.png"):
+                "loop/fig9_c0.png", "loop/road_rig_c0.png",
+                "side_by_side/fig10_side_by_side.png", "side_by_side/fig8_side_by_side.png",
+                "side_by_side/fig9_side_by_side.png", "side_by_side/damping_vs_amplitude.png"):
         assert fig in md, fig
         assert (tmp_path / fig).exists(), fig
-    assert md.count("Table 2 transient") == 1
-    assert len(re.findall(r"^\| (narrow|wide) -> ", md, re.M)) == 5
+    # section 5's Table 2, and section 6's two (laminar, physical and calibrated side by side)
+    assert md.count("Table 2 transient") == 3
+    assert len(re.findall(r"^\| (narrow|wide) -> ", md, re.M)) == 15
+    sbs = res["side_by_side"]
+    assert set(sbs["plants"]) == {"laminar", "physical", "calibrated"}
+    for row in sbs["table2"]:
+        assert {"laminar", "physical", "calibrated"} <= set(row)
+    assert sbs["mach_pass"] and max(sbs["max_mach"].values()) <= 1.0
+    assert len(re.findall(r"^\*\*(PASS|FAIL)\*\* the calibrated example", md, re.M)) == 2
+    # the road scaled to the rig: every mode runs its whole duration, no stop
+    for key in ("road_rig@0", f"road_rig@{res['loop_damping']:.0f}"):
+        for m, v in res["loop"][key]["modes"].items():
+            assert not v["stopped"] and v["stop_time"] == 0.0, (key, m)
     verdicts = {c["verdict"] for c in res["claims"]}
     assert verdicts <= {"reproduced", "differs", "reproduced (corrected)", "see value"}
     assert len(res["claims"]) >= 10

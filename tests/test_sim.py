@@ -120,7 +120,7 @@ def test_controller_step_function_matches_numpy(rig):
 
 # ------------------------------------------------------------------ scenarios
 def test_paper_scenarios_load(rig):
-    for name in ("fig8", "fig9", "fig10a", "fig10b", "iso8608_c"):
+    for name in ("fig8", "fig9", "fig10a", "fig10b", "iso8608_c", "road_rig"):
         sc = load_scenario(SCEN / f"{name}.toml")
         ex = build_excitation(sc, rig, FS)
         assert len(ex.t) > 1000 and np.all(np.isfinite(ex.y))

@@ -26,7 +26,7 @@ from ..sim.scenario import load_scenario
 from ..util import atomic_write, write_json
 from ..toolchain import SCENARIOS as SCENARIO_DIR
 
-SCENARIOS = ("fig8", "fig9", "chirp_down", "fig10a", "fig10b", "iso8608_c")  # the board's
+SCENARIOS = ("fig8", "fig9", "chirp_down", "fig10a", "fig10b", "road_rig")  # the board's
 MODES = ("passive:*", "passive:optimal", "adaptive:paper", "adaptive:transient")
 DELAYS_MS = (1, 2, 5, 10, 20, 30)
 PLANT_DELAYS_MS = (0, 5, 10, 15, 20, 30)  # the plant's, the controller built for the file's

@@ -4,8 +4,10 @@ a claim-by-claim verdict, as one Markdown page (figures beside it) and one self-
 What it runs: the formulas (Eqs. 4-10, C_r,opt), Figs. 2, 3, 4(a); the mass identification
 (Sec. 3, Fig. 4(b)); the estimator benchmark (Figs. 5, 6, 8(b), 9(b); quick or full); the rig
 loop on the paper's scenarios in every mode, at the paper's structural damping (0) and at 5 % of
-critical on the soft configuration; the switching transients (Fig. 10, Table 2); the generated
-C's cost, the firmware's budgets and the Python / SIL / PIL chain on Fig. 8 and Fig. 9.
+critical on the soft configuration; the switching transients (Fig. 10, Table 2); the laminar and
+the physical connection side by side (Table 2, Figs. 8-10, damping against amplitude, the fixed
+point, a calibrated example: `report.physical`); the generated C's cost, the firmware's budgets
+and the Python / SIL / PIL chain on Fig. 8 and Fig. 9.
 """
 
 from __future__ import annotations
@@ -33,11 +35,13 @@ from ..sim.scenario import load_scenario
 from ..sim.transients import PAPER_TABLE2, THRESHOLD, analyse_switch
 from ..toolchain import SCENARIOS
 from ..util import atomic_write, write_json
+from . import physical as side_by_side
 from .document import Document
 from .transmissibility import figure2, figure3, figure4a
 
 
-LOOP_SCENARIOS = ("fig8", "fig8_base", "fig9", "fig9_base", "chirp_down", "iso8608_c")
+# road_rig: the ISO 8608 road scaled to the rig's stroke and actuator (the scenario file says why)
+LOOP_SCENARIOS = ("fig8", "fig8_base", "fig9", "fig9_base", "chirp_down", "road_rig")
 ZETA = 0.05
 
 
@@ -59,8 +63,9 @@ def build(rig: Rig, out_dir: Path, bench: str = "quick", log=print) -> dict:
     _section_estimators(doc, out, bench, res, claims)
     loop, c5 = _section_loop(doc, rig, out, fm, res, claims)
     _section_transients(doc, rig, out, loop, c5, res, claims)
+    side_by_side.section(doc, rig, out, res, claims, log, number=6)
     _section_laws(doc, rig, bench, res, log)
-    doc.h(1, "7. The generated C and the rig firmware")
+    doc.h(1, "8. The generated C and the rig firmware")
     res["firmware"] = _firmware(doc, rig, out, log)
     _section_errata_claims(doc, res, claims)
     res["seconds"] = time.perf_counter() - t_start
@@ -177,7 +182,10 @@ def _section_loop(doc, rig: Rig, out: Path, fm, res: dict, claims: list) -> tupl
           f"the rule picks for the true frequency. `fig8`/`fig9`/`chirp_down` measure what the "
           f"board reads (the LVDT on the sprung mass and the spring pressure: the estimate "
           f"comes from the base-motion observer), the `_base` variants the base motion (a rig "
-          f"with an actuator LVDT).")
+          f"with an actuator LVDT). `road_rig`: an ISO 8608 road scaled to the rig's stroke and "
+          f"actuator (class A at 1 m/s, i.e. class A at 10 m/s at -10 dB; the scenario file "
+          f"says why): every mode must run its whole duration inside the valid height range "
+          f"(run s, on a stop s).")
     loop = {}
     for name in LOOP_SCENARIOS:
         sc = load_scenario(SCENARIOS / f"{name}.toml")
@@ -188,21 +196,23 @@ def _section_loop(doc, rig: Rig, out: Path, fm, res: dict, claims: list) -> tupl
             loop[(name, c)] = (run, s)
             doc.h(2, f"{name}, damping {c:.0f} N s/m")
             doc.table(["mode", "rms x mm", "peak x mm", "switches", "wrong-side s",
-                       "rms per segment mm", "notes"], _mode_rows(s))
+                       "rms per segment mm", "run s", "on a stop s", "notes"], _mode_rows(s, run))
             doc.image(paths["png"], f"{name}: response per mode, damping {c:.0f} N s/m")
     res["loop"] = {f"{n}@{c:.0f}": s for (n, c), (_, s) in loop.items()}
+    res["loop_damping"] = c5
     _loop_targets(doc, res, loop, claims, c5)
     return loop, c5
 
 
-def _mode_rows(s: dict) -> list:
-    """One table row per mode of a loop run's summary."""
+def _mode_rows(s: dict, run) -> list:
+    """One table row per mode of a loop run's summary (run s: the simulated duration)."""
     rows = []
     for m, v in s["modes"].items():
+        dur = float(run.results[m].t[-1]) if len(run.results[m].t) else 0.0
         segs = ", ".join(_fmt_mm(g["rms_x"]) for g in v["segments"]) if len(v["segments"]) > 1 else ""
         ws = "-" if v["wrong_side_time"] is None else f"{v['wrong_side_time']:.2f}"
         rows.append([m, _fmt_mm(v["rms_x"]), _fmt_mm(v["peak_x"]), v["switches"], ws, segs,
-                     (v["stopped"] or "") + ("; " if v["stopped"] and v["assumptions"] else "")
+                     f"{dur:.1f}", f"{v['stop_time']:.2f}", (v["stopped"] or "") + ("; " if v["stopped"] and v["assumptions"] else "")
                      + "; ".join(v["assumptions"])])
     return rows
 
@@ -220,8 +230,8 @@ def _section_transients(doc, rig: Rig, out: Path, loop: dict, c5: float, res: di
 
 
 def _section_laws(doc, rig: Rig, bench: str, res: dict, log) -> None:
-    """6. The valve laws against every passive pipe (skipped with --bench skip)."""
-    doc.h(1, "6. Valve laws: the paper's, the transient law, and every passive pipe")
+    """7. The valve laws against every passive pipe (skipped with --bench skip)."""
+    doc.h(1, "7. Valve laws: the paper's, the transient law, and every passive pipe")
     if bench == "skip":
         doc.p("Skipped (--bench skip): `pneugen bench laws`.")
     else:
@@ -229,15 +239,15 @@ def _section_laws(doc, rig: Rig, bench: str, res: dict, log) -> None:
 
 
 def _section_errata_claims(doc, res: dict, claims: list) -> None:
-    """8. The errata in short; 9. every claim of the paper with its verdict."""
-    doc.h(1, "8. Errata")
+    """9. The errata in short; 10. every claim of the paper with its verdict."""
+    doc.h(1, "9. Errata")
     doc.p("Each defect of the printed equations and the test that proves it: docs/model.md "
           "(errata table). In short: Eq. (1) line 3 mixes orders (M x''' = f'); Eq. (13) has the "
           "wrong sign on 4 t y; Eq. (16) is second order (the chirp needs y'''); gas law and pipe "
           "flow need absolute pressure, the force gauge pressure; gamma is the polytropic index "
           "(1 here); 2 bar does not lift 115 kg; phi_3 means phi_2; Fig. 6's chirp sweeps "
           "0.08-0.32 Hz; the printed estimators integrate from t = 0 and drift.")
-    doc.h(1, "9. The paper's claims, one by one")
+    doc.h(1, "10. The paper's claims, one by one")
     doc.table(["claim", "verdict", "why (numbers from this run)"], [list(c) for c in claims])
     res["claims"] = [{"claim": a, "verdict": b, "why": c} for a, b, c in claims]
 
@@ -446,6 +456,6 @@ def _transients(doc, rig, out, loop, c5, claims) -> list:
                    f"the paper's model (Eq. 1, no structural damping) needs up to {worst:.0f} s "
                    f"after a switch to the wide pipe (damping ratio ~0.001); with 5 % structural "
                    f"damping the delays are seconds. The measured fast settling points to damping "
-                   f"the model omits (e.g. turbulent pipe loss: the Reynolds number of the wide "
-                   f"pipe exceeds 2300 at these amplitudes when its diameter is known)"))
+                   f"the model omits: the physical lines (valve + tube) and the bellows' and "
+                   f"guides' dissipation, section 6"))
     return table

@@ -73,7 +73,8 @@ class Transient:
     x_ss: np.ndarray
 
 
-def _slowest_mode(rig: Rig, C_r: float) -> tuple[float, float]:
+def slowest_mode(rig: Rig, C_r: float) -> tuple[float, float]:
+    """(zeta, omega_n) of the linear model's least damped oscillating mode with C_r open."""
     poles = N.state_space(rig, C_r).poles()
     osc = [p for p in poles if abs(p.imag) > 1e-6]
     p = max(osc, key=lambda q: q.real) if osc else max(poles, key=lambda q: q.real)
@@ -121,7 +122,7 @@ def analyse_switch(rig: Rig, ex: ExcitationSeries, run: LoopResult, t_switch: fl
     bad = np.flatnonzero(dev > thr)
     within = bad.size == 0 or bad[-1] < len(dev) - 1 - int(2.0 / (run.t[1] - run.t[0]))
     delay = float(tt[bad[-1] + 1]) if bad.size and within else (0.0 if not bad.size else math.nan)
-    zeta, wn = _slowest_mode(rig, C_new)
+    zeta, wn = slowest_mode(rig, C_new)
     e_amp = math.hypot(e0, e1 / wn) if wn > 0 else abs(e0)
     delay_model = (math.log(max(e_amp / thr, 1.0)) / (zeta * wn)) if zeta * wn > 0 else math.inf
     return Transient(label, float(run.t[k]), C_new, delay, delay_model, within, float(amp[k]),
@@ -136,3 +137,116 @@ PAPER_TABLE2 = [
     ("narrow -> wide, piecewise (Fig. 8)", 0.67, 0.75),
     ("wide -> narrow, piecewise (Fig. 8)", 0.48, 0.43),
 ]
+
+
+# ------------------------------------------------------- delays measured on the simulation alone
+# For a plant without a linear model of its own (a physical connection: the damping depends on
+# the amplitude), the new configuration's steady response x_ss comes from the simulation itself:
+# for a tone, the periodic least-squares fit of x at the end of the segment (`periodic_fit`);
+# for a chirp, the run kept in the new configuration from the start (`delay_after`'s x_ss).
+
+FIT_HARMONICS = 3  # harmonics of the tone in the periodic fit (the connection distorts x)
+QUIET = 2.0  # s: the deviation must stay below the threshold this long to count as settled
+
+
+@dataclass(frozen=True)
+class PeriodicFit:
+    """x(t) ~ c_0 + sum_k a_k sin(k w t) + b_k cos(k w t), fitted over [t0, t1]."""
+    omega: float  # rad/s
+    coef: np.ndarray
+    t0: float
+    t1: float
+    residual_rms: float  # m, of the fit over its window
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        return _periodic_basis(np.asarray(t, float), self.omega, (len(self.coef) - 1) // 2) @ self.coef
+
+    @property
+    def amplitude(self) -> float:
+        """Amplitude of the fundamental (as |T| A of the linear quasi-steady response)."""
+        return float(math.hypot(self.coef[1], self.coef[2]))
+
+
+def _periodic_basis(t: np.ndarray, omega: float, harmonics: int) -> np.ndarray:
+    cols = [np.ones_like(t)]
+    for k in range(1, harmonics + 1):
+        cols += [np.sin(k * omega * t), np.cos(k * omega * t)]
+    return np.column_stack(cols)
+
+
+def periodic_fit(t: np.ndarray, x: np.ndarray, frequency: float, t0: float, t1: float,
+                 harmonics: int = FIT_HARMONICS) -> PeriodicFit:
+    """Least-squares periodic fit of x over [t0, t1] at the tone's frequency (Hz)."""
+    om = 2 * math.pi * frequency
+    sel = (t >= t0) & (t <= t1)
+    B = _periodic_basis(t[sel], om, harmonics)
+    c = np.linalg.lstsq(B, x[sel], rcond=None)[0]
+    res = float(np.sqrt(np.mean((B @ c - x[sel]) ** 2)))
+    return PeriodicFit(om, c, float(t0), float(t1), res)
+
+
+@dataclass
+class SwitchDelay:
+    """Table 2's delay of one switch, measured against a simulated steady response."""
+    label: str
+    t_switch: float
+    delay: float  # s, nan when the deviation does not settle within the window
+    within: bool
+    estimate: float  # s: the delay, or the decay of the deviation's envelope extrapolated
+    amplitude: float  # m, the new steady amplitude
+    reference: str  # how x_ss was obtained
+    t: np.ndarray  # s after the switch
+    x: np.ndarray
+    x_ss: np.ndarray
+
+
+def _envelope_estimate(tt: np.ndarray, dev: np.ndarray, thr: float, window: float) -> float:
+    """Extrapolated time for the deviation's peak envelope (peaks per `window` s, a log-linear
+    fit over the second half) to fall below thr; inf when it does not decay."""
+    dt = tt[1] - tt[0]
+    m = max(2, int(round(window / dt)))
+    nwin = len(dev) // m
+    if nwin < 4:
+        return math.inf
+    peaks = dev[:nwin * m].reshape(nwin, m).max(axis=1)
+    tc = tt[:nwin * m].reshape(nwin, m).mean(axis=1)
+    h = nwin // 2
+    slope, icpt = np.polyfit(tc[h:], np.log(np.maximum(peaks[h:], 1e-15)), 1)
+    if slope >= 0:
+        return math.inf
+    return float(max((math.log(thr) - icpt) / slope, tt[-1]))
+
+
+def delay_after(label: str, t: np.ndarray, x: np.ndarray, x_ss: np.ndarray, amplitude: float,
+                t_switch: float, t_end: float, reference: str, window: float = 0.5,
+                quiet: float = QUIET) -> SwitchDelay:
+    """Delay of the switch at t_switch: the time until |x - x_ss| stays below THRESHOLD x
+    amplitude up to t_end, settled when that happens at least `quiet` s before t_end (else the
+    envelope's extrapolation, `estimate`)."""
+    k0 = min(int(np.searchsorted(t, t_switch)), len(t) - 2)
+    k1 = int(np.searchsorted(t, t_end, side="right"))
+    tt = t[k0:k1] - t[k0]
+    dev = np.abs(x[k0:k1] - x_ss[k0:k1])
+    thr = THRESHOLD * amplitude
+    bad = np.flatnonzero(dev > thr)
+    if bad.size == 0:
+        delay, within = 0.0, True
+    else:
+        within = bool(tt[bad[-1]] < tt[-1] - quiet)
+        delay = float(tt[min(bad[-1] + 1, len(tt) - 1)]) if within else math.nan
+    est = delay if within else _envelope_estimate(tt, dev, thr, window)
+    return SwitchDelay(label, float(t[k0]), delay, within, est, float(amplitude), reference, tt,
+                       x[k0:k1], x_ss[k0:k1])
+
+
+def delay_periodic(label: str, t: np.ndarray, x: np.ndarray, frequency: float, t_switch: float,
+                   t_end: float, fit_window: float = 3.0) -> SwitchDelay:
+    """`delay_after` against the periodic fit of x over the last `fit_window` s before t_end
+    (the tone's steady response, when the run has settled by then: the fit's residual is then
+    below the threshold, else the delay is not within the window)."""
+    fit = periodic_fit(t, x, frequency, t_end - fit_window, t_end)
+    d = delay_after(label, t, x, fit(t), fit.amplitude, t_switch, t_end,
+                    f"periodic fit over [{fit.t0:g}, {fit.t1:g}] s")
+    if d.within and fit.residual_rms > 0.5 * THRESHOLD * fit.amplitude:
+        d.within, d.delay = False, math.nan
+    return d
