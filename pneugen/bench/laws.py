@@ -27,7 +27,7 @@ from ..sim.scenario import load_scenario
 from ..util import atomic_write, write_json
 from ..toolchain import SCENARIOS as SCENARIO_DIR
 
-SCENARIOS = ("fig8", "fig9", "chirp_down", "fig10a", "fig10b", "iso8608_c")  # the board's
+SCENARIOS = ("fig8", "fig9", "chirp_down", "fig10a", "fig10b", "road_rig")  # the board's
 MODES = ("passive:*", "passive:optimal", "adaptive:paper", "adaptive:transient",
          "oracle:transient")
 # issue 13's targets on the board (estimator-driven, measured on the response): which kind of
