@@ -18,7 +18,7 @@ from pneugen.errors import ModelFileError, PneugenError
 from pneugen.estimators.windowed import WindowedEstimator
 from pneugen.model.rigfile import parse_rig
 
-from .helpers import (MODEL, OVERRIDE_AT, OVERRIDE_SAMPLES, ROOT, after_override,
+from .helpers import (OVERRIDE_AT, OVERRIDE_SAMPLES, ROOT, after_override,
                       assert_one_line_error, override_excitation, run_cli)
 
 GEN = ROOT / "generated"

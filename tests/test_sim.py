@@ -19,7 +19,7 @@ from pneugen.sim.run import damping_for_ratio, expand_modes, run_scenario
 from pneugen.sim.scenario import load_scenario, resolve_frequency
 from pneugen.sim.transients import analyse_switch
 
-from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
+from .helpers import ROOT, assert_one_line_error, run_cli
 
 SCEN = ROOT / "models" / "scenarios"
 FS = 1000.0

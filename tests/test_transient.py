@@ -86,7 +86,6 @@ def _simulate(rig, law, step, n, f=2.0, amp=2e-3, pressure=None, valid=1.0, f_ha
     the law's states and configurations per sample."""
     d = law.d
     w = 2 * math.pi * f
-    As = [np.diag(1 / SCALE) @ N.linear_matrices(rig, c.C_r)[0] @ np.diag(SCALE) for c in d.configs]
     Pis = [np.array(pi_matrix(p, w, d.row_scale)) for p in d.polys]
     X = np.array(law.initial_state())
     mod2 = law.paper.coefficient_vector()

@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import PneugenError
-from ..model.plant import equilibrium, inertive_pipes, physical_plant_expressions
+from ..model.plant import inertive_pipes, physical_plant_expressions
 from ..model.rigfile import Rig
 from .recording import Recording, openings
 

@@ -15,7 +15,6 @@ range stops at the end of that block with a message and keeps what it computed.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
