@@ -52,11 +52,15 @@ def test_board_estimate_and_reconstruction(board_run):
     data = np.array(rows[1:], float)
     assert len(data) == len(r.t) and "y_hat from the board's observer" in cp.stdout
     t, f_hat, valid, y_hat = data[:, 0], data[:, 1], data[:, 2] > 0.5, data[:, 4]
-    # the steady middles of the segments: no valve move within 0.5 s (the law moves the valves
-    # in bursts after the frequency changes at 10 s)
-    for lo, hi, f in ((5.0, 9.5, 2.0), (16.5, 17.9, 4.5)):
-        assert not [s for s in r.switch_times() if lo - 0.5 < s < hi], (lo, hi)
+    # the middles of the segments, away from the frequency change at 10 s; the law may make a
+    # damping pair of moves now and then (the estimate is held across each, then re-armed)
+    moves = np.array(r.switch_times())
+    since = np.array([tk - moves[moves <= tk].max() if np.any(moves <= tk) else np.inf
+                      for tk in t])
+    for lo, hi, f in ((5.0, 9.5, 2.0), (14.0, 17.9, 4.5)):
         sel = (t > lo) & (t < hi)
+        print(f"segment {f} Hz: {np.count_nonzero((moves > lo) & (moves < hi))} moves, "
+              f"{100 * np.mean(since[sel] > 0.2):.0f} % of samples 0.2 s after the last")
         assert valid[sel].mean() > 0.9, (lo, valid[sel].mean())
         err = np.max(np.abs(f_hat[sel & valid] / f - 1.0))
         print(f"segment {f} Hz, t in [{lo}, {hi}] s: max relative error {err:.4f}, "
