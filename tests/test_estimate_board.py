@@ -62,10 +62,15 @@ def test_board_estimate_and_reconstruction(board_run):
         print(f"segment {f} Hz: {np.count_nonzero((moves > lo) & (moves < hi))} moves, "
               f"{100 * np.mean(since[sel] > 0.2):.0f} % of samples 0.2 s after the last")
         assert valid[sel].mean() > 0.9, (lo, valid[sel].mean())
-        err = np.max(np.abs(f_hat[sel & valid] / f - 1.0))
+        rel = np.abs(f_hat[sel & valid] / f - 1.0)
+        err, out = np.max(rel), np.mean(rel > 0.02)
         print(f"segment {f} Hz, t in [{lo}, {hi}] s: max relative error {err:.4f}, "
-              f"valid {100 * valid[sel].mean():.1f} %")
-        assert err < 0.02
+              f"{100 * out:.1f} % of the samples outside 2 %, valid {100 * valid[sel].mean():.1f} %")
+        # issue 13's measure of the estimate (item 4): at most 2 % of the samples outside +-2 %;
+        # the windows' jitter at 4.5 Hz reaches 2.8 % on a recording where the law makes no
+        # move in the segment (the transient law with steady gains; with moves the held
+        # estimates hide it)
+        assert out <= 0.02 and err < 0.03
     late = t > 2.0
     rel = np.sqrt(np.mean((y_hat[late] - r.y[late]) ** 2) / np.mean(r.y[late] ** 2))
     print(f"y_hat rms error / y rms after 2 s: {rel:.4f}")
