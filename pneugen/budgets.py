@@ -40,8 +40,8 @@ FIRMWARE = {
 # 13: the base-motion observer's update and covariance propagation next to the transient law's
 # own filter; see docs/firmware.md): a change that grows the firmware beyond these fails the tests
 FIRMWARE_CEILING = {
-    "flash_bytes": 41 * 1024,
-    "instructions_per_step_transient": {"harmonic": 5600, "chirp": 5800},
+    "flash_bytes": 44 * 1024,
+    "instructions_per_step_transient": {"harmonic": 7000, "chirp": 7200},
 }
 
 
@@ -50,11 +50,11 @@ FIRMWARE_CEILING = {
 # code incl. constants (the step image: pneugen_step and what it calls, -Os, --gc-sections;
 # `codegen.cost.link_image`), for either estimator kind
 STEP = {"instructions_per_sample": 3000, "code_bytes": 16 * 1024}
-# regression ceilings where STEP is not met (the model file: the base-motion observer with its
-# covariance propagated, the law's own observer with steady-state gains; docs/firmware.md: the
-# cost per piece and per observer variant)
-STEP_CEILING = {"instructions_per_sample": {"harmonic": 5600, "chirp": 5800},
-                "code_bytes": {"harmonic": 26 * 1024, "chirp": 27 * 1024}}
+# regression ceilings where STEP is not met (the model file: both observers with their
+# covariance propagated, `observer_gain = "propagated"`: the steady gains cost closed-loop
+# targets, docs/laws.md "Observers"; docs/firmware.md: the cost per piece and per variant)
+STEP_CEILING = {"instructions_per_sample": {"harmonic": 7000, "chirp": 7200},
+                "code_bytes": {"harmonic": 30 * 1024, "chirp": 31 * 1024}}
 
 
 def step_limits(kind: str) -> dict:

@@ -61,7 +61,7 @@ class ControllerConfig:
                                          doc="transient law: relative error of the estimated "
                                              "frequency the significance test allows for (the "
                                              "forced response it shifts is no free energy)")
-    observer_gain: str = param("", one_of("steady", "propagated"), default="steady",
+    observer_gain: str = param("", one_of("steady", "propagated"), default="propagated",
                                doc="transient law, its own observer of (xi, w): 'steady': the "
                                    "steady-state Kalman gain of the configuration acting at the "
                                    "estimated frequency (the discrete Riccati equation on a "
