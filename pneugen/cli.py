@@ -140,10 +140,10 @@ def cmd_estimate(args) -> int:
         return _estimate_board(args, rig, cfg)
     t, y, fs = read_signal(args.input, min_samples=2)
     est = WindowedEstimator(cfg, sample_rate=fs)  # the sample rate is the file's
-    need = int(math.ceil(cfg.window_initial * fs))
+    need = int(math.ceil(cfg.initial_window * fs))
     if len(t) < need:
         raise SignalError(f"{args.input}: {len(t)} samples, fewer than one estimator window "
-                          f"({need} samples = window_initial {cfg.window_initial:g} s at {fs:g} Hz)")
+                          f"({need} samples = window_initial {cfg.initial_window:g} s at {fs:g} Hz)")
     over = np.flatnonzero(np.abs(y) > cfg.sample_limit)
     if over.size:
         raise SignalError(f"{args.input}: line {over[0] + 2}: y = {y[over[0]]:g} m is beyond the "

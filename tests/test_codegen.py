@@ -277,6 +277,13 @@ def test_chirp_estimator_generates_and_matches(tmp_path, model_text):
     ref = WindowedEstimator(rig.estimator).run_compiled(y)
     c = lib.run(y)
     assert np.max(np.abs(c.f_hat - ref.f_hat) / np.maximum(ref.f_hat, 1)) <= 1e-12
+    # float: the local chirp kernels (some computed as combinations of the others) and the
+    # trend's first-order points stay within the float bound of the harmonic estimator's
+    fl = CController(rig, "float").run(y)
+    both = ref.valid & fl.valid
+    rel = np.abs(fl.f_hat - ref.f_hat)[both] / ref.f_hat[both]
+    assert np.percentile(rel, 99) <= FLOAT_REL and rel.max() <= FLOAT_REL_MAX, rel.max()
+    assert np.mean(fl.valid != ref.valid) < 1e-3
     objs = m4_objects(gen, tmp_path / "o")
     assert "pneugen_estimator" in objs
 

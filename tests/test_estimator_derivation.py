@@ -236,3 +236,105 @@ def test_chirp_design_scales_and_rejects_low_order():
     assert des.scale == (2, 3, 4) and des.P == 4
     with pytest.raises(ValueError, match="order >= 3"):
         design("chirp", 2, 4)
+
+
+# ------------------------------------------------------------------ the local chirp (windowed chirp kind)
+def test_chirp_second_order_ode_is_exact():
+    """phi' y'' - phi'' y' + phi'^3 y = 0 for y = A sin(phi0 + w t + beta t^2)."""
+    beta, w_ = D.beta, D.w
+    y = A * sp.sin(ph + w_ * t + beta * t**2)
+    ode = D.chirp_second_order().subs(D.y(t), y).doit()
+    assert sp.simplify(ode) == 0
+
+
+def test_local_chirp_annihilator_is_exact_to_first_order_in_the_rate():
+    """On y = A sin(phi0 + w t + (r w / 2) t^2) (t from the window centre) the residual of the
+    local chirp's ODE is O(r^2); with r = 0 it is the harmonic annihilator."""
+    ann = D.local_chirp_annihilator()
+    (r,), (w2,) = ann.known, ann.unknowns
+    wv = sp.Symbol("w", positive=True)
+    y = A * sp.sin(ph + wv * t + r * wv / 2 * t**2)
+    res = ann.ode.subs({D.y(t): y, w2: wv**2}).doit()
+    ser = sp.series(res, r, 0, 2).removeO()
+    assert sp.simplify(ser) == 0
+    assert sp.expand(sp.series(res, r, 0, 3).removeO()) != 0  # only first order
+    h = D.harmonic_annihilator()
+    assert sp.expand(ann.ode.subs(r, 0) - h.ode.subs(h.unknowns[0], w2)) == 0
+    with pytest.raises(ValueError, match="centre"):
+        D.laplace(ann)
+
+
+@pytest.mark.parametrize("m,nu", [(2, 3), (3, 4), (4, 4)])
+def test_modulated_kernels_are_the_laplace_relations(m, nu):
+    """By parts over the unit window = the Laplace route's R(m, nu) at T = 1."""
+    rel = D.relation(D.harmonic_annihilator(), m, nu)
+    phi = ((-tau) ** m * (T - tau) ** (nu - 1) / sp.factorial(nu - 1)).subs({tau: D.u, T: 1})
+    k_w2, k_rhs = D.modulated_kernels(D.harmonic_annihilator(), phi)
+    assert sp.expand(k_w2 - D.kernel_in_u(rel.lhs[0])) == 0
+    assert sp.expand(k_rhs - D.kernel_in_u(rel.rhs)) == 0
+    with pytest.raises(ValueError, match="vanish"):
+        D.modulated_kernels(D.harmonic_annihilator(), D.u * (1 - D.u))
+
+
+@pytest.mark.parametrize("P", [3, 4])
+def test_local_chirp_design_extends_the_harmonic_one_and_its_plan_is_exact(P):
+    loc, har = design("local_chirp", 3, P), design("harmonic", 3, P)
+    for rl, rh in zip(loc.kernels, har.kernels):
+        for kl, kh in zip(rl, rh):
+            n = max(len(kl), len(kh))
+            np.testing.assert_array_equal(np.pad(kl, (0, n - len(kl))), np.pad(kh, (0, n - len(kh))))
+    assert not loc.needs_end_values and loc.scale == (2,)
+    combos = 0
+    for e, row in enumerate(loc.rate_plan):
+        for c, combo in enumerate(row):
+            if not combo:
+                continue
+            combos += 1
+            acc = np.zeros(12)
+            for q, part, e2, c2 in combo:
+                k = (loc.kernels if part == 0 else loc.rate_kernels)[e2][c2]
+                acc[:len(k)] += q * k
+            k = loc.rate_kernels[e][c]
+            np.testing.assert_allclose(acc[:len(k)], k, rtol=0, atol=1e-12 * np.abs(k).max())
+            assert not acc[len(k):].any()
+    assert combos >= P  # most rate functionals come from the others
+
+
+def _window_estimates(des, Y, r_L):
+    """(frequency in cycles per window, rho, d vartheta / d r) of noise-free windows Y (runs, n)."""
+    from pneugen.estimators.kernels import (functionals, rate_functionals, scaled_moments,
+                                            solve_window_rate)
+    n = Y.shape[1]
+    N = float(n)
+    u = np.arange(n) / N
+    mu = {j: (Y * u**j).sum(axis=1) for j in des.used_moments}
+    sc = scaled_moments(des.used_moments, mu, N / (n - 1))
+    G0 = functionals(des, sc, Y[:, 0], Y[:, -1], 0.5)
+    G1 = rate_functionals(des, G0, sc, Y[:, 0], Y[:, -1], 0.5)
+    x, rho, _, dx, _ = solve_window_rate(des, G0, G1, r_L)
+    return np.sqrt(x) / (2 * math.pi), rho, dx
+
+
+def test_local_chirp_kernels_remove_the_harmonic_bias_on_a_chirp():
+    """Fig. 9's chirp at 0.6 Hz, windows of 0.8 to 2 s (0.5 to 1.2 periods): with r = 0 (the
+    harmonic kernels) the centre frequency is off by up to 1-2 % depending on the phase; at the
+    window's relative rate (first order) by less than 0.2 % and a fifth of that, and the
+    consistency residual falls 20-fold; the LS solution's derivative in r is its finite
+    difference."""
+    des = design("local_chirp", 3, 3)
+    fs, fc, beta = 1000.0, 0.6, math.pi * 9.5 / 200.0
+    phases = np.linspace(0, 2 * math.pi, 24, endpoint=False)
+    for L in (0.8, 1.5, 2.0):
+        n = int(L * fs) + 1
+        tt = (np.arange(n) - (n - 1) / 2) / fs
+        Y = np.sin(phases[:, None] + 2 * math.pi * fc * tt + beta * tt**2)
+        r_L = 2 * beta * L / (2 * math.pi * fc)
+        f_h, rho_h, _ = _window_estimates(des, Y, 0.0)
+        f_c, rho, dx = _window_estimates(des, Y, r_L)
+        cycles = fc * (n - 1) / fs
+        e_h, e_c = np.max(np.abs(f_h / cycles - 1)), np.max(np.abs(f_c / cycles - 1))
+        assert e_h > 0.009 and e_c < min(0.002, e_h / 5), (L, e_h, e_c)
+        assert np.max(rho) < np.max(rho_h) / 20, L  # and the window is consistent
+        h = 1e-6
+        fd = [(_window_estimates(des, Y, r_L + s * h)[0] * 2 * math.pi) ** 2 for s in (1, -1)]
+        np.testing.assert_allclose(dx, (fd[0] - fd[1]) / (2 * h), rtol=1e-4)

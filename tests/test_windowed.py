@@ -121,6 +121,35 @@ def test_chirp_tracks_instantaneous_frequency_and_rate(chirp):
     assert lag > 3 * np.median(np.abs(tr.f_hat[sel] / s.f_true[sel] - 1))
 
 
+def test_fig9_chirp_converges_within_2s():
+    """Issue 13: on the Fig. 9 chirp (1.5 mm, 0.5 -> 10 Hz in 200 s, the paper's noise; here its
+    first 40 s, 8 phases) every run is within +-2 % of the instantaneous frequency (and valid)
+    for >= 98 % of the samples after 2 s, and converges (stays within 2 % to the end) by 2 s.
+    The windows at 0.5 Hz span about a period of a chirp whose frequency moves 10-20 % over
+    one: the harmonic kernels alone are off by up to 2 % there (phase dependent) and the trend
+    through them took 3.5 s (p95) to settle; the local chirp kernels at the trend's rate and the
+    first-order points of the trend are what this checks."""
+    from pneugen.bench import metrics
+
+    est = WindowedEstimator(EstimatorConfig(kind="chirp"))
+    rng = np.random.default_rng(9)
+    # the first 40 s of Fig. 9: 0.5 -> 2.4 Hz (SG.fig9(duration=40) would sweep 0.5 -> 10 Hz)
+    sigs = [SG.chirp(1.5e-3, 0.5, 0.5 + 9.5 * 40.0 / 200.0, 40.0, FS, p)
+            for p in np.linspace(0, 2 * math.pi, 8, endpoint=False)]
+    Y = np.stack([s.with_noise(NOISE, rng).y for s in sigs])
+    t, f = sigs[0].t, sigs[0].f_true
+    tr = est.run(Y)
+    after = t >= 2.0
+    outside = (np.abs(tr.f_hat[:, after] / f[after] - 1) > 0.02) | ~tr.valid[:, after]
+    assert np.max(np.mean(outside, axis=1)) <= 0.02
+    conv = [metrics.converged_time(t, tr.f_hat[r], f, 0.02, valid=tr.valid[r]) for r in range(8)]
+    assert np.all(np.isfinite(conv)) and max(conv) <= 2.0, conv
+    # the chirp rate (phi2 = pi x 9.5 / 200 rad/s^2) is known within 5 % after 5 s
+    sel = t >= 5.0
+    np.testing.assert_allclose(np.median(tr.extra["phi2"][:, sel], axis=1), math.pi * 9.5 / 200,
+                               rtol=0.05)
+
+
 # ------------------------------------------------------------------ bad input
 def _fault_case(y, harmonic, t_fault_end, f0=2.0):
     tr = harmonic.run_compiled(y)

@@ -21,13 +21,15 @@ class EstimatorConfig:
     kernel_order: int | None = param("", in_range(2, 6), default=None,
                                      doc="kernels vanish to this order at the window ends (3)")
     equations: int | None = param("", in_range(2, 8), default=None,
-                                  doc="kernels per window (default 2 harmonic, 4 chirp)")
+                                  doc="kernels per window (default 2 harmonic, 3 chirp)")
     window_periods: float = param("", in_range(0.3, 5.0), default=1.2,
                                   doc="planned window length in periods of the estimate")
     window_min: float = param("s", in_range(1e-3, 10), default=0.08, doc="shortest planned window")
     window_max: float = param("s", in_range(1e-3, 60), default=2.0, doc="longest planned window")
-    window_initial: float = param("s", in_range(1e-3, 60), default=0.6,
-                                 doc="window before any estimate")
+    window_initial: float | None = param("s", in_range(1e-3, 60), default=None,
+                                        doc="window before any estimate: the chains start "
+                                            "window_initial / chains apart (default 0.6 "
+                                            "harmonic, 1.2 chirp)")
     min_periods: float = param("", in_range(0.1, 2.0), default=0.35,
                                doc="a window is used once it spans this many periods")
     min_window: float = param("s", in_range(1e-3, 10), default=0.05, doc="and is at least this long")
@@ -84,7 +86,7 @@ class EstimatorConfig:
                                  "started after the move is usable")
 
     def check(self) -> str | None:
-        if not self.window_min <= self.window_initial <= self.window_max:
+        if not self.window_min <= self.initial_window <= self.window_max:
             return "need window_min <= window_initial <= window_max"
         if self.f_min >= self.f_max:
             return "need f_min < f_max"
@@ -96,11 +98,20 @@ class EstimatorConfig:
                     f"{self.window_min * self.sample_rate:.0f} samples at {self.sample_rate:g} Hz "
                     f"(need >= {MIN_WINDOW_SAMPLES})")
         if self.kind == "chirp" and self.order < 3:
-            return "the chirp annihilator is third order: kernel_order must be >= 3"
+            return "kind = \"chirp\": kernel_order must be >= 3 (its window kernels are third order)"
         if self.n_equations < self.n_unknowns + 1:
             return (f"{self.kind}: equations must exceed the {self.n_unknowns} unknown(s) by one "
                     f"(to measure consistency)")
         return None
+
+    @property
+    def initial_window(self) -> float:
+        """window_initial, or its default: 0.6 s (harmonic), 1.2 s (chirp: chains started
+        0.3 s apart see the chirp's rate sooner, from more distinct window centres, and do not
+        all restart within 0.45 s of each other two seconds later)."""
+        if self.window_initial is not None:
+            return self.window_initial
+        return 0.6 if self.kind == "harmonic" else 1.2
 
     @property
     def order(self) -> int:
@@ -108,8 +119,9 @@ class EstimatorConfig:
 
     @property
     def n_unknowns(self) -> int:
-        return 1 if self.kind == "harmonic" else 3
+        # every window solves for its centre frequency; a chirp's rate comes from the trend
+        return 1
 
     @property
     def n_equations(self) -> int:
-        return self.equations if self.equations is not None else (2 if self.kind == "harmonic" else 4)
+        return self.equations if self.equations is not None else (2 if self.kind == "harmonic" else 3)

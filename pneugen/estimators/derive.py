@@ -45,6 +45,8 @@ class Annihilator:
     ode: sp.Expr  # in y(t) and its derivatives, polynomial in t
     unknowns: tuple  # the parameters the relations are linear in (e.g. w^2)
     order: int
+    known: tuple = ()  # parameters given from outside (not estimated from the window)
+    centred: bool = False  # t counts from the window's centre (modulating kernels only)
 
     def coefficients(self) -> dict[int, sp.Expr]:
         """{k: c_k(t)}: the coefficient polynomial of y^(k)."""
@@ -83,6 +85,40 @@ def chirp_annihilator() -> Annihilator:
     return Annihilator("chirp", ode, (p1, p2, p3), 3)
 
 
+w, beta, r = sp.symbols("w beta r", real=True)
+
+
+def chirp_second_order() -> sp.Expr:
+    """The exact second-order ODE of y = A sin(phi(t)) with phi' = w + 2 beta t:
+    phi' y'' - phi'' y' + phi'^3 y = 0 (y' = A phi' cos phi, so y'' = (phi''/phi') y' - phi'^2 y;
+    multiplied by phi' its coefficients are polynomials in t)."""
+    dphi = w + 2 * beta * t
+    return sp.expand(dphi * sp.Derivative(y(t), (t, 2)) - sp.diff(dphi, t) * sp.Derivative(y(t), t)
+                     + dphi**3 * y(t))
+
+
+def local_chirp_annihilator() -> Annihilator:
+    """The linear chirp in a window, to first order in its relative rate (t from the window's
+    centre, w the centre frequency, r = 2 beta / w):
+
+        y'' + w2 y + r (t y'' - y' + 3 w2 t y) = 0,    w2 = w^2 unknown, r known.
+
+    Derived from `chirp_second_order`: beta = r w / 2, divided by w, which gives
+    (1 + r t) y'' - r y' + w^2 (1 + r t)^3 y = 0, expanded to first order in r. The equation is
+    unchanged by a change of time unit t -> t / L with w -> w L, r -> r L: over a window of length L
+    it holds in window units with w2 = (w L)^2 and r L. With r = 0 it is the harmonic
+    annihilator (Eq. 11); with the window's rate it removes the harmonic kernels' bias on a chirp
+    (a window spanning about a period at 0.5 Hz of the Fig. 9 chirp is off by up to +-2 %,
+    depending on the phase).
+    """
+    eps = sp.Symbol("epsilon")
+    exact = sp.expand(chirp_second_order().subs(beta, r * w / 2) / w)
+    first = sp.expand(sp.series(exact.subs(r, eps * r), eps, 0, 2).removeO().subs(eps, 1))
+    w2 = sp.Symbol("w2", positive=True)
+    ode = sp.expand(first.subs(w, sp.sqrt(w2)))
+    return Annihilator("local chirp", ode, (w2,), 2, known=(r,), centred=True)
+
+
 # ---------------------------------------------------------------------------------- Laplace
 def ic_symbols(order: int) -> tuple:
     """y(0), y'(0), ..., y^(order-1)(0)."""
@@ -91,6 +127,8 @@ def ic_symbols(order: int) -> tuple:
 
 def laplace(ann: Annihilator) -> tuple[sp.Expr, sp.Expr]:
     """(L, IC): the transformed ODE as L(s, Y, Y', ...) = IC(s), IC polynomial in s (Eq. 17)."""
+    if ann.centred:
+        raise ValueError(f"{ann.name}: t counts from the window centre; use modulated_kernels")
     ics = ic_symbols(ann.order)
     lhs, rhs = sp.Integer(0), sp.Integer(0)
     for k, c in ann.coefficients().items():
@@ -270,3 +308,27 @@ def chain_value(chain: FilterChain, y_expr, T_val=T) -> sp.Expr:
 def kernel_in_u(F: Functional) -> sp.Expr:
     """Kernel over the unit window: k(u) = k(tau = u, T = 1). F(T) scales as T^deg+1 int k(u)y du."""
     return sp.expand(F.kernel().subs({tau: u, T: 1}))
+
+
+def modulated_kernels(ann: Annihilator, phi: sp.Expr) -> tuple[sp.Expr, ...]:
+    """The modulating-function identity over the unit window, by parts: for phi(u) vanishing to
+    order >= ann.order at u = 0 and u = 1,
+
+        int_0^1 phi sum_k c_k y^(k) du = int_0^1 [sum_k (-1)^k (c_k phi)^(k)] y du = 0,
+
+    (t = u, or u - 1/2 for a centred annihilator). Returns the kernels (k_1, ..., k_n, k_0) of
+    sum_i theta_i int k_i y du = int k_0 y du, polynomials in u (and in the known parameters).
+    For phi = (-tau)^m (T - tau)^(nu-1) / (nu-1)! this is the relation R(m, nu) of `relation`.
+    """
+    tt = u - sp.Rational(1, 2) if ann.centred else u
+    for end in (0, 1):
+        for k in range(ann.order):
+            if sp.simplify(sp.diff(phi, u, k).subs(u, end)) != 0:
+                raise ValueError(f"phi must vanish to order {ann.order} at u = {end}")
+    total = sp.expand(sum((-1) ** k * sp.diff(c.subs(t, tt) * phi, u, k)
+                          for k, c in ann.coefficients().items()))
+    cols = [sp.expand(total.coeff(th)) for th in ann.unknowns]
+    rest = sp.expand(total - sum(th * c for th, c in zip(ann.unknowns, cols)))
+    if any(rest.has(th) or c.has(th) for th in ann.unknowns for c in cols):
+        raise ValueError(f"{ann.name}: not linear in the unknowns")
+    return (*cols, sp.expand(-rest))

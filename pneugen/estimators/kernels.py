@@ -40,6 +40,14 @@ class KernelDesign:
     scale: tuple[int, ...]  # theta_col = vartheta_col / L^scale[col]
     relations: tuple  # the derived relations used (for the record and the tests)
     ends: tuple = ()  # ends[eq][col] = (k(0), k(1)), exact (from the sympy kernels)
+    # kernels with a known parameter r (the local chirp's relative rate): kernels[eq][col] + r
+    # rate_kernels[eq][col] (every column is linear in r); empty without one
+    rate_kernels: tuple = ()
+    rate_ends: tuple = ()
+    # rate_plan[eq][col]: () to evaluate rate_kernels[eq][col] from the moments, or
+    # ((coefficient, part, eq', col'), ...): the exact combination of functionals computed before it
+    # (part 0: kernels, 1: rate_kernels) that it equals (cheaper; `_combination_plan`)
+    rate_plan: tuple = ()
 
     def unknown_kernel_energy(self) -> float:
         """sum over equations and unknowns of int_0^1 k(u)^2 du: white noise of variance s2 on
@@ -51,16 +59,26 @@ class KernelDesign:
                 total += float(np.sum(sq / np.arange(1, len(sq) + 1)))
         return total
 
+    def rhs_kernel_energy(self) -> float:
+        """sum over equations of int_0^1 k(u)^2 du of the right-hand side's kernels (for the
+        harmonic and the local chirp -phi'': the curvature, which carries the frequency)."""
+        total = 0.0
+        for row in self.kernels:
+            sq = np.polynomial.polynomial.polymul(row[-1], row[-1])
+            total += float(np.sum(sq / np.arange(1, len(sq) + 1)))
+        return total
+
     @property
     def used_moments(self) -> tuple[int, ...]:
         """Indices j of the moments some kernel uses (the others need not be accumulated)."""
-        return tuple(sorted({j for row in self.kernels for k in row for j, c in enumerate(k)
-                             if c != 0.0}))
+        return tuple(sorted({j for rows in (self.kernels, self.rate_kernels) for row in rows
+                             for k in row for j, c in enumerate(k) if c != 0.0}))
 
     @property
     def needs_end_values(self) -> bool:
         """True if some kernel is non-zero at a window end (trapezoid corrections needed)."""
-        return any(k0 != 0.0 or k1 != 0.0 for row in self.end_values() for k0, k1 in row)
+        return any(k0 != 0.0 or k1 != 0.0 for ends in (self.ends, self.rate_ends)
+                   for row in ends for k0, k1 in row)
 
     def end_values(self) -> tuple:
         """(k(0), k(1)) per kernel: the trapezoid rule's end corrections (exact zeros stay zero)."""
@@ -82,9 +100,91 @@ def _homogeneous_degree(F: D.Functional) -> int:
     return degs.pop()
 
 
+def _modulating(a: int, j: int) -> sp.Expr:
+    """u^a (1 - u)^a P_j(2u - 1) / a!: the j-th modulating function (shifted Legendre)."""
+    return sp.expand(D.u**a * (1 - D.u) ** a * sp.legendre(j, 2 * D.u - 1) / sp.factorial(a))
+
+
+def _local_chirp_design(a: int, P: int) -> KernelDesign:
+    """The local chirp's kernels (`derive.local_chirp_annihilator`, unknown (w L)^2, known r L),
+    by parts (`derive.modulated_kernels`) with the modulating functions of the harmonic design:
+    the r^0 part is exactly the harmonic design's kernels (a test checks it)."""
+    ann = D.local_chirp_annihilator()
+    if a < ann.order:
+        raise ValueError(f"local chirp: kernels must vanish to order >= {ann.order} (got a = {a})")
+    (r,) = ann.known
+    rows, ends, rrows, rends = [], [], [], []
+    exact = {}  # (part, eq, col) -> sympy kernel
+    for j in range(P):
+        cols = D.modulated_kernels(ann, _modulating(a, j))
+        row, end, rrow, rend = [], [], [], []
+        for col, k in enumerate(cols):
+            k = sp.expand(k)
+            k0, k1 = k.coeff(r, 0), k.coeff(r, 1)
+            if sp.expand(k - k0 - r * k1) != 0:
+                raise ValueError("local chirp kernels must be linear in r")
+            for part, (kp, out, oend) in enumerate(((k0, row, end), (k1, rrow, rend))):
+                exact[(part, j, col)] = kp
+                out.append(_poly_u(kp))
+                oend.append((float(kp.subs(D.u, 0)), float(kp.subs(D.u, 1))))
+        rows.append(tuple(row))
+        ends.append(tuple(end))
+        rrows.append(tuple(rrow))
+        rends.append(tuple(rend))
+    return KernelDesign("local_chirp", tuple(str(x) for x in ann.unknowns), a, P, tuple(rows),
+                        (2,), (), tuple(ends), tuple(rrows), tuple(rends),
+                        _combination_plan(exact, P, len(cols)))
+
+
+def _combination_plan(exact: dict, P: int, ncols: int) -> tuple:
+    """For each rate kernel (in order), the exact rational combination of the functionals
+    already computed (every kernel of part 0, and the rate kernels evaluated from the moments)
+    that equals it, if that costs fewer operations than its own dot product with the moments;
+    else () (evaluated from the moments, and available to the later ones). The kernels are
+    polynomials of bounded degree, so with P equations of 2 columns many are combinations of
+    the others (for the local chirp e.g. 3 u^a (1-u)^a (u - 1/2) P_j is a combination of the
+    neighbouring Legendre kernels)."""
+    def vec(k):
+        p = sp.Poly(k, D.u) if k != 0 else None
+        deg = p.degree() if p is not None else 0
+        return [p.coeff_monomial(D.u**i) if p is not None else 0 for i in range(deg + 1)]
+
+    def cost(n_terms, ones=0):  # n products (minus the unit coefficients) and n - 1 sums
+        return max(n_terms, 1) - ones + max(n_terms - 1, 0)
+
+    avail = [(0, e, c) for e in range(P) for c in range(ncols)]
+    plan = []
+    for e in range(P):
+        row = []
+        for c in range(ncols):
+            target = vec(exact[(1, e, c)])
+            vecs = [vec(exact[key]) for key in avail]
+            n = max(len(target), *(len(v) for v in vecs))
+            A = sp.Matrix([[v[i] if i < len(v) else 0 for v in vecs] for i in range(n)])
+            bvec = sp.Matrix([target[i] if i < len(target) else 0 for i in range(n)])
+            combo = None
+            try:
+                sol, params = A.gauss_jordan_solve(bvec)
+                if params.shape[0] == 0:  # unique (the available functionals are independent)
+                    combo = [(sol[i], avail[i]) for i in range(len(avail)) if sol[i] != 0]
+            except ValueError:  # not in their span
+                pass
+            direct = cost(sum(1 for x in target if x != 0), sum(1 for x in target if x == 1))
+            if combo is not None and cost(len(combo), sum(1 for q, _ in combo if q == 1)) < direct:
+                row.append(tuple((float(q), *key) for q, key in combo))
+            else:
+                row.append(())
+                avail.append((1, e, c))
+        plan.append(tuple(row))
+    return tuple(plan)
+
+
 @functools.cache
 def design(kind: str, a: int, P: int) -> KernelDesign:
-    """Kernels for `kind` ("harmonic" | "chirp"): P equations with vanishing order a."""
+    """Kernels for `kind` ("harmonic" | "chirp" | "local_chirp"): P equations with vanishing
+    order a."""
+    if kind == "local_chirp":
+        return _local_chirp_design(a, P)
     ann = {"harmonic": D.harmonic_annihilator, "chirp": D.chirp_annihilator}[kind]()
     if a < ann.order:
         raise ValueError(f"{kind}: kernels must vanish to order >= {ann.order} (got a = {a})")
@@ -151,15 +251,17 @@ def scaled_moments(used, mu, inv_lam) -> dict:
     return scaled
 
 
-def functionals(des: KernelDesign, scaled: dict, y_start, y_now, half_du, ops=NumpyOps):
+def functionals(des: KernelDesign, scaled: dict, y_start, y_now, half_du, ops=NumpyOps,
+                rate: bool = False):
     """G[eq][col] = c int_0^1 k(u) y du from the scaled moments (`scaled_moments`), trapezoid end
     corrections included; c is the common factor the moments carry (rectangle sums of
     k(u_i) y_i with weight c du): half_du = c du / 2 (0.5 for the estimator's unnormalised
     moments, 1/(2N) for moments with a 1/N). The LS solution and rho do not depend on c.
+    rate: the kernels' parts proportional to the known parameter (`rate_kernels`).
     """
-    ends = des.end_values()
+    ends = des.rate_ends if rate else des.end_values()
     out = []
-    for eq, row in enumerate(des.kernels):
+    for eq, row in enumerate(des.rate_kernels if rate else des.kernels):
         cols = []
         for col, k in enumerate(row):
             acc = 0.0
@@ -200,6 +302,48 @@ def solve_window(des: KernelDesign, G, ops=NumpyOps, tiny=1e-30):
     # |A x - b|^2 = bb - x.r (at the LS solution)
     res = bb - sum(x[i] * r[i] for i in range(nu_))
     return x, res / ops.fmax(bb, tiny), energy
+
+
+def rate_functionals(des: KernelDesign, G0, scaled: dict, y_start, y_now, half_du,
+                     ops=NumpyOps):
+    """The rate kernels' functionals (`functionals(..., rate=True)`), each either from the
+    moments or as the exact combination of functionals computed before it (`rate_plan`)."""
+    direct = functionals(des, scaled, y_start, y_now, half_du, ops, rate=True)
+    if not des.rate_plan:
+        return direct
+    G1 = [[None] * len(row) for row in des.rate_kernels]
+    for e, row in enumerate(des.rate_plan):
+        for c, combo in enumerate(row):
+            if not combo:
+                G1[e][c] = direct[e][c]
+                continue
+            acc = 0.0
+            for q, part, e2, c2 in combo:
+                v = (G0 if part == 0 else G1)[e2][c2]
+                acc = acc + (v if q == 1.0 else q * v)
+            G1[e][c] = acc
+    return G1
+
+
+def solve_window_rate(des: KernelDesign, G0, G1, r, ops=NumpyOps, tiny=1e-30):
+    """One unknown with a known parameter r: least squares over the P equations of
+    (G0 + r G1) (every column linear in r). Returns (vartheta, rho, energy, d vartheta / d r,
+    rhs energy), rho and energy as in `solve_window`; the derivative is that of the LS solution
+    at r; the rhs energy is sum b^2 (the right-hand side's functionals)."""
+    if len(des.unknowns) != 1:
+        raise ValueError("solve_window_rate: one unknown")
+    A = [G0[e][0] + r * G1[e][0] for e in range(des.P)]
+    b = [G0[e][1] + r * G1[e][1] for e in range(des.P)]
+    M = sum(A[e] * A[e] for e in range(des.P))
+    R = sum(A[e] * b[e] for e in range(des.P))
+    bb = sum(b[e] * b[e] for e in range(des.P))
+    inv_M = 1.0 / ops.fmax(M, tiny)
+    x = R * inv_M
+    # d/dr of R / M: (sum (A' b + A b') - x sum 2 A A') / M
+    dR = sum(G1[e][0] * b[e] + A[e] * G1[e][1] for e in range(des.P))
+    dM = sum(A[e] * G1[e][0] for e in range(des.P))
+    dx = (dR - 2.0 * x * dM) * inv_M
+    return x, (bb - x * R) / ops.fmax(bb, tiny), M, dx, bb
 
 
 def _spd_solve(M, r, ops, tiny):

@@ -31,6 +31,14 @@ spans many. So:
   staggered as at start-up, so the estimator recovers one window after the fault ends;
 - valid implies f_min <= f_hat <= f_max (the chirp's extrapolated trend is checked too).
 
+Chirp (`kind = "chirp"`): each window is solved for its centre frequency with the local chirp's
+kernels (`derive.local_chirp_annihilator`: the harmonic kernels plus their first order in the
+window's relative chirp rate r L = 2 phi2 L / omega, with phi2 from the trend), and gives the
+trend a point that is linear in the unknown rate (`_solve_chirp`); a weighted least-squares line
+through the points (`_trend`) is the frequency now and phi2. The harmonic kernels alone are off
+by up to 2 % (depending on the phase) on windows of about a period of Fig. 9's chirp at 0.5 Hz,
+whose frequency moves 10-20 % over one: the trend through them took 3.5 s (p95) to settle.
+
 The step is written once, with backend-neutral operations, and run two ways: on numpy arrays
 (`run`, vectorised across runs and chains: the reference) and on CasADi SX (`step_function`, the
 function code generation turns into C). Both therefore share every formula.
@@ -47,7 +55,8 @@ import numpy as np
 from ..errors import SignalError
 from .base import EstimateTrace
 from ..config.estimator import EstimatorConfig
-from .kernels import KernelDesign, NumpyOps, design, functionals, scaled_moments, solve_window
+from .kernels import (KernelDesign, NumpyOps, design, functionals, rate_functionals,
+                      scaled_moments, solve_window, solve_window_rate)
 
 TINY = 1e-30
 BIG = 1e9  # counters saturate here (float32 keeps integers exact below 2^24 ~ 1.7e7... and
@@ -55,6 +64,8 @@ BIG = 1e9  # counters saturate here (float32 keeps integers exact below 2^24 ~ 1
 SPREAD = 0.05  # the trend line is used once the lags' weighted std exceeds 5 % of its memory
 Y_BIG = 1e6  # |y| above this (m) is a fault, like NaN and inf, when no sample_limit is given
 SLEW_MARGIN = 2.0  # a step between samples above SLEW_MARGIN x (2 pi f_max limit / fs) is a fault
+R_MAX = 0.5  # chirp: the relative rate over a window, r L, used in its kernels is within +-R_MAX
+REL_MAX = 0.5  # chirp: the window's relative sensitivity to it, F' / F, is within +-REL_MAX
 
 
 class CasadiOps:
@@ -131,14 +142,20 @@ class WindowedEstimator:
             if msg:
                 raise SignalError(f"sample rate {sample_rate:g} Hz: {msg}")
         self.cfg = cfg
-        # every window is solved with the harmonic kernels; for a chirp that is the frequency at
-        # the window's centre, and a trend regression over the windows moves it to "now"
-        self.design: KernelDesign = design("harmonic", cfg.order, cfg.n_equations)
+        # every window is solved for its centre frequency: with the harmonic kernels, or for a
+        # chirp with the local chirp's (the harmonic ones plus their first order in the chirp
+        # rate, which the trend supplies); for a chirp a trend regression over the windows moves
+        # the centre frequencies to "now"
+        self.design: KernelDesign = design("local_chirp" if cfg.kind == "chirp" else "harmonic",
+                                           cfg.order, cfg.n_equations)
         self.layout = Layout(cfg.chains, self.design.used_moments, cfg.kind == "chirp",
                              self.design.needs_end_values)
         fs = cfg.sample_rate
-        self.N_initial = float(math.floor(cfg.window_initial * fs + 0.5))
+        self.N_initial = float(math.floor(cfg.initial_window * fs + 0.5))
         self._noise_gain = 10 ** (cfg.snr_min / 10) * self.design.unknown_kernel_energy()
+        # chirp: the right-hand side (the curvature, which carries the frequency) must stand out
+        # of the noise too
+        self._rhs_noise_gain = 10 ** (cfg.snr_min / 10) * self.design.rhs_kernel_energy()
         self._holdoff = max(float(cfg.chains), math.floor(cfg.fault_holdoff * fs + 0.5))
         limit = cfg.sample_limit
         self._y_limit = Y_BIG if limit is None else float(limit)
@@ -155,8 +172,9 @@ class WindowedEstimator:
         glob["since_fault"] = BIG
         return self.layout.join(chains, glob)
 
-    def _evaluate(self, c: dict, y_now, noise, ops):
-        """Estimate from one chain's window: (weight, frequency, quality, window length s).
+    def _evaluate(self, c: dict, y_now, noise, g: dict, ops):
+        """Estimate from one chain's window: (weight, frequency, quality, window length s, and
+        for a chirp the trend's point (frequency, twice its lag s)).
 
         The frequency is the window's (for a chirp: the window centre's) frequency.
         """
@@ -166,15 +184,27 @@ class WindowedEstimator:
         scaled = scaled_moments(self.layout.moments, {j: c[f"mu{j}"] for j in self.layout.moments},
                                 c["N"] * inv_n1)
         G = functionals(self.design, scaled, c.get("y_start", 0.0), y_now, 0.5, ops)
-        x, rho, energy = solve_window(self.design, G, ops, TINY)
-        wL = ops.sqrt(ops.fmax(x[0], 0.0))  # omega L
+        if self.layout.chirp:
+            x, rho, energy, rel, rL, rhs = self._solve_chirp(G, scaled, c, y_now, g, n1, ops)
+        else:
+            x, rho, energy = solve_window(self.design, G, ops, TINY)
+            x = x[0]
+        wL = ops.sqrt(ops.fmax(x, 0.0))  # omega L
         f = wL * inv_n1 * (fs / (2.0 * math.pi))
+        # chirp: the window's point for the trend (`_solve_chirp`): frequency, twice its lag
+        point = (f * (1.0 - rel * rL), n1 * (1.0 / fs) * (1.0 + 2.0 * rel)) \
+            if self.layout.chirp else None
         # the signal's projection must stand out of the noise's (white noise of variance s2 puts
         # s2 n1 per unit kernel energy into these unnormalised functionals): pure noise passes
         # the consistency test now and then, never this one
         noise_floor = self._noise_gain * noise * n1
         ok = ops.land(ops.land(c["active"] > 0.5, n1 >= cfg.min_window * fs),
                       ops.land(ops.land(f >= cfg.f_min, f <= cfg.f_max), energy > noise_floor))
+        if self.layout.chirp:
+            # a short window of a slow signal is a ramp: its projection on the kernels is large,
+            # its curvature noise, and the ratio of the two any frequency (Fig. 9 at 0.5 Hz:
+            # 60 ms windows read as 6 Hz now and then); the curvature must stand out as well
+            ok = ops.land(ok, rhs > self._rhs_noise_gain * noise * n1)
         # in [0, 1] (rounding can make rho slightly negative); q < 0 has no weight anyway
         q = ops.fmin(ops.fmax(1.0 - rho * (1.0 / cfg.consistency_max), 0.0), 1.0)
         # soft gates: the weight ramps in as rho falls below consistency_max (full at half of it)
@@ -184,7 +214,33 @@ class WindowedEstimator:
         s_per = ops.fmin(ops.fmax((wL * (1.0 / (2.0 * math.pi)) - cfg.min_periods)
                                   * (2.0 / cfg.min_periods), 0.0), 1.0)
         w = ok * (s_rho * s_per) * (n1 * (1.0 / (cfg.window_max * fs))) ** cfg.weight_exponent
-        return w, f, q, n1 * (1.0 / fs)
+        return w, f, q, n1 * (1.0 / fs), point
+
+    def _solve_chirp(self, G, scaled, c: dict, y_now, g: dict, n1, ops):
+        """The window solved with the local chirp's kernels at the trend's rate, and its point for
+        the trend regression.
+
+        The relative rate over the window, r L = 2 phi2 L / omega (phi2 and omega = 2 pi f from
+        the last output; 0 until the trend has a rate), enters the kernels (G + r L G_r). The LS
+        solution F(r) is the centre frequency if r is the true rate r*; to first order
+        F(r*) = F(r) + F'(r) (r* - r). The trend fits f(lag) = a + b lag (b = -df/dt), and
+        r* L = 2 phi2* L / omega = -b L / f, so the window's point is
+            F - F' r   at the lag   L / 2 + F' L / f:
+        linear in the unknown rate, whatever rate the window was solved at; the regression
+        therefore never keeps the error of a rate it no longer has (a window solved before the
+        trend had a rate is as good a point as a later one).
+        Returns (vartheta, rho, energy, F' / F, r L, the right-hand side's energy).
+        """
+        fs = self.cfg.sample_rate
+        Gr = rate_functionals(self.design, G, scaled, c.get("y_start", 0.0), y_now, 0.5, ops)
+        # r L = 2 phi2 (n1 / fs) / (2 pi f_out), bounded where the first order holds
+        rL = g["phi2_out"] * n1 * (1.0 / (math.pi * fs)) / ops.fmax(g["f_out"], self.cfg.f_min)
+        rL = ops.fmin(ops.fmax(rL, -R_MAX), R_MAX)
+        x, rho, energy, dx, rhs = solve_window_rate(self.design, G, Gr, rL, ops, TINY)
+        # F' / F = (d x / d r) / (2 x), bounded (a window with no usable estimate has no weight,
+        # but its point must stay finite)
+        rel = ops.fmin(ops.fmax(dx * 0.5 / ops.fmax(x, TINY), -REL_MAX), REL_MAX)
+        return x, rho, energy, rel, rL, rhs
 
     # The step is composed of four pieces, in this order: the input (fault and noise), the
     # update of every chain, the evaluation (and restart) of the chain in position 0, and the
@@ -244,11 +300,13 @@ class WindowedEstimator:
         long; without one (start-up, or nothing usable for two planned windows) window_max long,
         so low frequencies are found and a wrong early estimate cannot trap the windows, and
         started window_initial / K apart. A fault stopped every chain, so they restart staggered
-        as at start-up and no window spans the fault."""
+        as at start-up and no window spans the fault. w0, f0, L0: the window's weight, centre
+        frequency and length; for a chirp f0 and L0 are its point for the trend (`_solve_chirp`:
+        the frequency to first order in the rate, twice its lag)."""
         cfg, lay = self.cfg, self.layout
         fs, K = cfg.sample_rate, cfg.chains
         c0 = dict(c)
-        w0, f0, q0, L0 = self._evaluate(c0, yv, g["noise"], ops)
+        w0, f0, q0, L0, point = self._evaluate(c0, yv, g["noise"], g, ops)
         n_ref = ops.fmin(ops.fmax(cfg.window_periods * fs / ops.fmax(g["f_out"], TINY),
                                   cfg.window_min * fs), cfg.window_max * fs)
         fresh = ops.land(g["f_out"] > 0.0, g["since_valid"] < 2.0 * n_ref)
@@ -269,6 +327,8 @@ class WindowedEstimator:
         c0["w"], c0["wf"], c0["wq"] = w0, w0 * f0, w0 * q0
         g2 = dict(g)
         g2["since_reset"] = ops.where(restart, 0.0, ops.fmin(g["since_reset"] + 1.0, BIG))
+        if point is not None:  # chirp: the trend's point, (frequency, twice its lag)
+            f0, L0 = point
         return c0, g2, w0, f0, L0
 
     def output_piece(self, ws, wfs, wqs, w0, f0, L0, g: dict, ops=NumpyOps):
@@ -309,9 +369,10 @@ class WindowedEstimator:
         return lay.join(new, g), outs
 
     def _trend(self, g: dict, g2: dict, w0, f0, L0, f_plain, ops):
-        """Chirp: weighted least-squares line f(lag) = a + b lag through the windows' centre
-        frequencies (lag = time from the window centre to now), with forgetting over rate_time.
-        Returns (f now = a, phi2 = -pi b); the plain average while the line is undetermined."""
+        """Chirp: weighted least-squares line f(lag) = a + b lag through the windows' points
+        (`_solve_chirp`: the centre frequency, to first order in the rate, at the lag L0 / 2 from
+        the window centre to now), with forgetting over rate_time. Returns (f now = a,
+        phi2 = -pi b); the plain average of the chains and 0 while the line is undetermined."""
         cfg = self.cfg
         dt = 1.0 / cfg.sample_rate
         lam = 1.0 - dt / cfg.rate_time

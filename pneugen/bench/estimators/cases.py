@@ -247,7 +247,12 @@ def _chirp_errors(t9, F, V, f9) -> dict:
             mx.append(float(np.max(np.abs(e / f9[sel]))))
     after = t9 >= 2.0
     rel2 = (F[:, after] / f9[after] - 1.0)
+    # the share of the samples t >= 2 s (every run) outside +-TOL, a sample without a valid
+    # estimate counting as outside; and the worst run's share
+    out2 = (np.abs(rel2) > TOL) | ~np.asarray(V[:, after], bool)
     return {"runs": int(F.shape[0]), **settle_summary(conv),
+            "outside_after_2s": float(np.mean(out2)),
+            "outside_after_2s_worst": float(np.max(np.mean(out2, axis=1))),
             "rmse_after_conv": math.sqrt(se / cnt) if cnt else math.nan,
             "rel_rmse_after_conv": math.sqrt(se_rel / cnt) if cnt else math.nan,
             "max_rel_after_conv": max(mx) if mx else math.nan,

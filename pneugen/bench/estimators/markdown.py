@@ -122,7 +122,8 @@ Re-settling time after each step (median, p95, share never) and wrong-side time 
 {c['fig9_runs']} runs for every method except the paper's growing chirp estimator
 ({c['fig9_paper_runs']} runs: it solves a 6x6 system with a condition check at every sample, ~2 s
 per run of 200 s, and it fails after a few periods anyway). "after conv": from each run's
-converged time to the end (runs that converged); "t >= 2 s": all runs.
+converged time to the end (runs that converged); "t >= 2 s": all runs; "outside 2 %": the share
+of those samples outside +-2 % of the instantaneous frequency or without a valid estimate.
 
 {T['fig9']}
 
@@ -200,8 +201,9 @@ def _chirp_windows_text(res: dict) -> str:
                f"{_f(f5['ours']['rmse_over_crb'], '{:.2f}')} for our harmonic windows on the "
                f"Fig. 5 "
                f"case. This is the reason the practical chirp estimator (kind = \"chirp\") solves "
-               f"harmonic windows (the window-centre frequency) and moves the estimate to \"now\" "
-               f"with a forgetting least-squares trend instead.")
+               f"for the window-centre frequency only (the harmonic kernels plus their first order "
+               f"in the chirp rate, which the trend supplies: the local chirp kernels) and moves "
+               f"the estimate to \"now\" with a forgetting least-squares trend instead.")
     return cw_text
 
 

@@ -110,10 +110,12 @@ def _table_fig9(fig9: dict) -> str:
                      _f(r["never"], pct=True), _f(r["rmse_after_conv"], "{:.2e}"),
                      _f(r["rel_rmse_after_conv"], pct=True), _f(r["max_rel_after_conv"], pct=True),
                      _f(r["rel_rmse_after_2s"], pct=True), _f(r["max_rel_after_2s"], pct=True),
+                     _f(r["outside_after_2s"], "{:.2%}"), _f(r["outside_after_2s_worst"], "{:.2%}"),
                      _f(r["ops_total"], "{:.0f}", nan="n/a")])
     return _md_table(["method", "runs", "conv med s", "conv p95 s", "never",
                       "RMSE after conv Hz", "rel RMSE after conv", "max rel after conv",
-                      "rel RMSE t>=2 s", "max rel t>=2 s", "ops total"], rows)
+                      "rel RMSE t>=2 s", "max rel t>=2 s", "outside 2 % t>=2 s",
+                      "worst run outside", "ops total"], rows)
 
 
 def _tables_sweep(sweep: dict, snrs) -> tuple[str, str]:

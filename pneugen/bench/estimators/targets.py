@@ -26,6 +26,9 @@ def _targets(res: dict, quick: bool) -> dict:
     f9 = res["fig9"]["ours-chirp"]
     T["fig9_converged_p95"] = target(float(_inf(f9["p95"])), 2.0,
                                      note="s, ours (chirp), 95th percentile")
+    T["fig9_outside_2pct_after_2s"] = target(f9["outside_after_2s"], 0.02,
+                                             note="ours (chirp), share of the samples t >= 2 s "
+                                                  "(all runs) outside +-2 % or not valid")
     T["fig9_within_2pct_after_2s"] = target(f9["max_rel_after_2s"], TOL,
                                             note="worst run, max relative error for t >= 2 s")
     ours_s, ours_r = res["tradeoff"]["ours_settle"], res["tradeoff"]["ours_rmse"]
