@@ -259,3 +259,30 @@ def test_python_api_rejects_unknown_options():
 def test_sample_rate_from_a_file_too_low_is_refused():
     with pytest.raises(SignalError, match="sample rate 50 Hz"):
         WindowedEstimator(EstimatorConfig(), sample_rate=50.0)
+
+
+def test_chirp_estimate_held_through_valve_moves_follows_the_rate():
+    """The board's re-armed estimator (estimators.excitation) on a chirp of 0.1 Hz/s with valve
+    moves (and a burst after each, what a move's transient does to y_hat): the estimate held
+    through a move moves along the chirp's rate, so it stays within 2 % (held constant for the
+    ~0.6 s until a window after the move is complete, it would fall 2-3 % behind)."""
+    from pneugen.estimators.excitation import MoveAwareEstimator
+    from pneugen.estimators.kernels import NumpyOps
+
+    s = SG.chirp(1.5e-3, 1.5, 3.5, 20.0, FS, phase=0.3).with_noise(NOISE, 5)
+    y, t = s.y.copy(), s.t
+    config = np.zeros_like(t)
+    for k, tm in enumerate((8.0, 8.05, 12.0, 16.0)):
+        config[t >= tm] = (k + 1) % 2
+        burst = (t >= tm) & (t < tm + 0.08)
+        y[burst] += 0.5e-3 * np.sin(2 * np.pi * 4.6 * (t[burst] - tm))
+    ma = MoveAwareEstimator(EstimatorConfig(kind="chirp"), 0)
+    state = ma.initial_state()
+    f = np.empty_like(t)
+    v = np.empty(t.size, bool)
+    for i in range(t.size):
+        state, o = ma.step(state, y[i], config[i], NumpyOps)
+        f[i], v[i] = o[0], o[1] > 0.5
+    sel = t >= 6.0
+    assert np.all(v[sel])
+    assert np.max(np.abs(f[sel] / s.f_true[sel] - 1)) < 0.02

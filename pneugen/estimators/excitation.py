@@ -11,7 +11,10 @@ that acts changes):
 - every chain stops, and none restarts for `move_settle`: no window spans the move's transient;
 - the output holds the estimate of the moment of the move, still valid, for up to `move_hold`
   (the excitation's frequency does not change because the valves moved), until a window started
-  after the move is usable; the windows are planned from the held estimate.
+  after the move is usable; the windows are planned from the held estimate. A later gap of the
+  estimator (no usable window, within move_hold of its last estimate) is filled the same way.
+  For a chirp the held estimate moves along the chirp's rate (phi2): the move's estimate by the
+  time since the move, in a later gap the estimator's last estimate by the time since it.
 
 Backend-neutral like the windowed step (numpy or CasADi SX through `ops`).
 """
@@ -81,7 +84,17 @@ class MoveAwareEstimator:
                         ops.lor(since < full, v_est < 0.5))
         since_est = ops.where(held, ops.fmin(since_est + 1.0, BIG),
                               ops.where(v_est > 0.5, 0.0, ops.fmin(since_est + 1.0, BIG)))
-        f = ops.where(held, f_hold, f_est)
+        f_held = f_hold
+        if self.est.layout.chirp:
+            # a chirp goes on while the valves move: along its rate (phi2 / pi Hz/s per s), the
+            # estimate of the moment of the move by the time since the move, or in a later gap
+            # of the estimator its last output by one sample (the estimator holds the output it
+            # was given; both bounded: since < full, and a gap is shorter than move_hold); in
+            # [f_min, f_max] as a valid estimate always is
+            rate = outs[3] * (1.0 / (math.pi * self.cfg.sample_rate))
+            f_held = ops.where(since < full, f_hold + rate * since, f_est + rate)
+            f_held = ops.fmin(ops.fmax(f_held, self.cfg.f_min), self.cfg.f_max)
+        f = ops.where(held, f_held, f_est)
         v = ops.where(held, 1.0, v_est)
         # while held, the windows are planned from the held estimate
         new[self._g["f_out"]] = f
