@@ -260,22 +260,23 @@ def functionals(des: KernelDesign, scaled: dict, y_start, y_now, half_du, ops=Nu
     rate: the kernels' parts proportional to the known parameter (`rate_kernels`).
     """
     ends = des.rate_ends if rate else des.end_values()
-    out = []
-    for eq, row in enumerate(des.rate_kernels if rate else des.kernels):
-        cols = []
-        for col, k in enumerate(row):
-            acc = 0.0
-            for j, c in enumerate(k):
-                if c == 1.0:
-                    acc = acc + scaled[j]
-                elif c != 0.0:
-                    acc = acc + c * scaled[j]
-            k0, k1 = ends[eq][col]
-            if k0 != 0.0 or k1 != 0.0:
-                acc = acc - half_du * (k0 * y_start + k1 * y_now)
-            cols.append(acc)
-        out.append(cols)
-    return out
+    return [[_functional(k, ends[eq][col], scaled, y_start, y_now, half_du)
+             for col, k in enumerate(row)]
+            for eq, row in enumerate(des.rate_kernels if rate else des.kernels)]
+
+
+def _functional(k, end, scaled: dict, y_start, y_now, half_du):
+    """One kernel's functional from the scaled moments (see `functionals`)."""
+    acc = 0.0
+    for j, c in enumerate(k):
+        if c == 1.0:
+            acc = acc + scaled[j]
+        elif c != 0.0:
+            acc = acc + c * scaled[j]
+    k0, k1 = end
+    if k0 != 0.0 or k1 != 0.0:
+        acc = acc - half_du * (k0 * y_start + k1 * y_now)
+    return acc
 
 
 def solve_window(des: KernelDesign, G, ops=NumpyOps, tiny=1e-30):
@@ -308,14 +309,14 @@ def rate_functionals(des: KernelDesign, G0, scaled: dict, y_start, y_now, half_d
                      ops=NumpyOps):
     """The rate kernels' functionals (`functionals(..., rate=True)`), each either from the
     moments or as the exact combination of functionals computed before it (`rate_plan`)."""
-    direct = functionals(des, scaled, y_start, y_now, half_du, ops, rate=True)
     if not des.rate_plan:
-        return direct
+        return functionals(des, scaled, y_start, y_now, half_du, ops, rate=True)
     G1 = [[None] * len(row) for row in des.rate_kernels]
     for e, row in enumerate(des.rate_plan):
         for c, combo in enumerate(row):
             if not combo:
-                G1[e][c] = direct[e][c]
+                G1[e][c] = _functional(des.rate_kernels[e][c], des.rate_ends[e][c], scaled,
+                                       y_start, y_now, half_du)
                 continue
             acc = 0.0
             for q, part, e2, c2 in combo:
