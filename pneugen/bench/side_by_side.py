@@ -37,7 +37,8 @@ import casadi as ca
 
 from ..control.switching import SwitchingController
 from ..model.bellows import time_on_stops
-from ..model.plant import equilibrium, physical_plant_expressions, plant_expressions
+from ..model.plant import (equilibrium, inertive_pipes, physical_plant_expressions,
+                            plant_expressions)
 from ..model.rigfile import Rig
 from ..sim.excitation import ExcitationSeries, build_excitation
 from ..sim.loop import LoopResult, fixed_schedule
@@ -149,15 +150,16 @@ def reference_run(rig: Rig, ex: ExcitationSeries, pieces, C_r: np.ndarray, pipe:
     W = valve_inputs(rig, C_r, pipe)
     t = ex.t
     ts, p = ca.SX.sym("t"), ca.SX.sym("p", par.numel())
-    xs = ca.SX.sym("xs", 4)
-    scale = np.array([1e-3, 1e-2, 1e5, 1e5])
+    # x, v, p_s, p_r, then (mdot, p_m) per inertive pipe ([[pipe]] inertance = true)
+    scale = np.array([1e-3, 1e-2, 1e5, 1e5] + [1e-4, 1e5] * len(inertive_pipes(rig)))
+    xs = ca.SX.sym("xs", len(scale))
     # a valve change between samples k-1 and k acts at their midpoint (the loop ramps C_r over
     # that sample: the same flow to first order); an excitation segment starts at its sample
     wcuts = set((np.flatnonzero(np.any(np.diff(W, axis=0) != 0, axis=1)) + 1).tolist())
     cuts = wcuts | {int(np.searchsorted(t, a - 1e-9)) for a, _, _ in pieces}
     last = len(t) - 1
     bounds = sorted(k for k in cuts | {0, last} if 0 <= k <= last)
-    out = np.empty((len(t), 4))
+    out = np.empty((len(t), len(scale)))
     x = equilibrium(rig) / scale
     out[0] = x * scale
     made: dict = {}

@@ -2,16 +2,17 @@
 
 Three plants: the paper's laminar connection (the report's model file when it is laminar, else
 models/nieto2011.toml), the physical one (models/nieto2011_physical.toml: valve + tube per line)
-and the calibrated one (models/nieto2011_calibrated.toml: the physical lines plus bellows
-hysteresis and guide friction). Computed here, in this run: Table 2 for every plant
-(`bench.side_by_side`), the responses of Figs. 8-10 overlaid, the equivalent damping ratio
-against stroke amplitude per line and the fixed point under the nonlinear connection
-(`bench.physical`), and two verdicts: the calibrated plant's Table 2 within 30 % of the paper's
-measured delays, and Mach <= 1 in every run of the physical plants.
+and the calibrated one (models/nieto2011_calibrated.toml: the physical plant with the
+dissipation and the heat exchange the rig shows, `calibrated_changes`). Computed here, in this
+run: Table 2 for every plant (`bench.side_by_side`), the responses of Figs. 8-10 overlaid, the
+equivalent damping ratio against stroke amplitude per line and the fixed point under the
+nonlinear connection (`bench.physical`), and two verdicts: the calibrated plant's Table 2
+within 30 % of the paper's measured delays, and Mach <= 1 in every run of the physical plants.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -38,6 +39,22 @@ def plants(rig: Rig) -> dict[str, Rig]:
     return {"laminar": lam, "physical": load_rig(PHYSICAL), "calibrated": load_rig(CALIBRATED)}
 
 
+def calibrated_changes(physical: Rig, calibrated: Rig) -> list[str]:
+    """The model-file keys in which the calibrated plant differs from the physical one, as
+    "table.key = value (physical: value)" (the [rig], [air_spring] and per-pipe tables)."""
+    out = []
+    pairs = [("rig", physical.file.rig, calibrated.file.rig),
+             ("air_spring", physical.file.air_spring, calibrated.file.air_spring)]
+    pairs += [(f"pipe {c.name}", q, c) for q, c in zip(physical.file.pipe, calibrated.file.pipe)]
+    for table, a, b in pairs:
+        for f in dataclasses.fields(b):
+            va, vb = getattr(a, f.name), getattr(b, f.name)
+            if f.name not in ("name", "description") and isinstance(vb, (int, float)) \
+                    and va != vb:
+                out.append(f"{table}.{f.name} = {vb:g} (physical: {va:g})")
+    return out
+
+
 def _fmt(v, f="{:.2f}"):
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f.format(v)
 
@@ -49,12 +66,12 @@ def section(doc, rig: Rig, out: Path, res: dict, claims: list, log=print, number
     out.mkdir(parents=True, exist_ok=True)
     rigs = plants(rig)
     doc.h(1, f"{number}. Laminar and physical connection side by side")
-    cal = rigs["calibrated"].file.air_spring
+    changes = calibrated_changes(rigs["physical"], rigs["calibrated"])
     doc.p(f"Plants: **laminar** `{Path(rigs['laminar'].source).name}` (the paper's Eq. 2), "
           f"**physical** `{PHYSICAL.name}` (each line an ISO 6358 valve in series with an "
           f"isothermal tube: Churchill friction, entry and exit losses, choking; docs/model.md), "
-          f"**calibrated** `{CALIBRATED.name}` (the physical lines plus bellows hysteresis "
-          f"{cal.damping:g} N s/m and guide friction {cal.friction:g} N; why these values: the "
+          f"**calibrated** `{CALIBRATED.name}` (the physical plant with "
+          f"{'; '.join(changes) if changes else 'no change'}; why these values: the "
           f"file's header and docs/model.md \"A calibrated example\"). No structural damping "
           f"in the first two. Each plant runs the five switches of Table 2 at a known instant "
           f"(Fig. 10: the scheduled switch; Figs. 8 and 9: the paper's rule on the true "
@@ -114,7 +131,7 @@ def section(doc, rig: Rig, out: Path, res: dict, claims: list, log=print, number
                        for k, v in verdicts.items()) + ". "
                    "physical lines alone: " + ", ".join(SB.format_delay(r["physical"])
                                                        for r in rows)
-                   + " s; with bellows hysteresis and guide friction (calibrated): "
+                   + " s; calibrated: "
                    + ", ".join(SB.format_delay(r["calibrated"]) for r in rows)
                    + " s, against the measured " + ", ".join(f"{r['paper_experiment']:.2f}"
                                                               for r in rows) + " s"))
