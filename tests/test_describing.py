@@ -33,3 +33,27 @@ def test_line_law_of_the_physical_rig(name, rl, rq):
     assert worst < 0.3
     # C_eq at zero amplitude is below the tube's own Eq. (2) C_r: the valve adds resistance
     assert 1 / a < rig.pipe(name).restriction
+
+
+# ------------------------------------------------- the describing function in the controller
+def test_equivalent_restriction_at_pressure_is_the_root_of_the_fixed_point():
+    """C = C_eq(Q_hat = C dp_hat): the closed form is the positive root, 1 / R_l at dp_hat = 0,
+    and the fundamental of the line law's dp for Q = C dp_hat sin is dp_hat itself."""
+    rl, rq = 1.1e6, 4.5e9
+    law = DF.LineLaw(rl, rq)
+    assert float(law.C_eq(0.0)) == pytest.approx(1 / rl, rel=1e-12)
+    for dp in (10.0, 1e3, 1e5):
+        C = float(law.C_eq(dp))
+        th = np.linspace(0, 2 * np.pi, 40001)[:-1]
+        q = C * dp * np.sin(th)
+        fund = 2 * np.mean((rl * q + rq * q * np.abs(q)) * np.sin(th))
+        assert fund == pytest.approx(dp, rel=1e-6)
+    c = law.C_eq(np.geomspace(1, 1e5, 20))
+    assert np.all(np.diff(c) < 0)  # more amplitude, less equivalent restriction
+    assert DF.LineLaw(1e8, 0.0).nonlinear is False
+
+
+def test_line_laws_of_a_laminar_rig_are_eq_2():
+    rig = load_rig(ROOT / "models" / "nieto2011.toml")
+    assert [law.small_signal for law in DF.line_laws(rig)] == [p.restriction for p in rig.pipes]
+    assert not any(law.nonlinear for law in DF.line_laws(rig))

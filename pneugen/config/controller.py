@@ -61,6 +61,16 @@ class ControllerConfig:
                                          doc="transient law: relative error of the estimated "
                                              "frequency the significance test allows for (the "
                                              "forced response it shifts is no free energy)")
+    line_model: str = param("", one_of("describing", "small_signal"), default="describing",
+                            doc="transient law: a physical (nonlinear) line's restriction in the "
+                                "law's model (observer, forced responses, free energies): "
+                                "'describing', the describing-function C_eq of the line law "
+                                "dp = R_l Q + R_q Q|Q| at the estimated amplitude of p_s - p_r "
+                                "(tabulated; with the propagated gain only); 'small_signal', "
+                                "1 / R_l. Laminar pipes: Eq. (2) either way")
+    describing_time: float = param("s", in_range(0.01, 10.0), default=0.3,
+                                   doc="transient law: time constant of the low-pass of "
+                                       "|p_s - p_r| the describing function is evaluated at")
     observer_gain: str = param("", one_of("steady", "propagated"), default="propagated",
                                doc="transient law, its own observer of (xi, w): 'steady': the "
                                    "steady-state Kalman gain of the configuration acting at the "

@@ -8,6 +8,7 @@ from .schema import in_range, one_of, param
 
 KINDS = ("harmonic", "chirp")
 SOURCES = ("observer", "direct")
+LINE_MODELS = ("describing", "small_signal")
 GAINS = ("steady", "propagated")
 MIN_WINDOW_SAMPLES = 16  # a window shorter than this is too short for the kernels' moments
 
@@ -78,6 +79,17 @@ class EstimatorConfig:
                                                  "estimated p_s - p_r (the linearised "
                                                  "pressure equalisation is not trusted)")
 
+    observer_line_model: str = param("", one_of(*LINE_MODELS), default="describing",
+                                     doc="observer: a physical (nonlinear) line's restriction: "
+                                         "'describing', its describing-function equivalent "
+                                         "C_eq at the estimated amplitude of p_s - p_r (the line "
+                                         "law dp = R_l Q + R_q Q|Q|; tabulated, with the "
+                                         "propagated gain only); 'small_signal', its laminar "
+                                         "limit 1 / R_l. Laminar pipes: Eq. (2) either way")
+    observer_describing_time: float = param("s", in_range(0.01, 10.0), default=0.3,
+                                            doc="observer: time constant of the low-pass of "
+                                                "|p_s - p_r| the describing function is "
+                                                "evaluated at")
     observer_gain: str = param("", one_of(*GAINS), default="propagated",
                                doc="observer: 'propagated': the covariance is propagated every "
                                    "sample (28 numbers of state); 'steady': the steady-state "

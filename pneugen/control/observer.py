@@ -56,6 +56,7 @@ from typing import NamedTuple
 
 from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      steady_update)
+from ..model.describing import line_laws
 from .transient import P0, _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
@@ -79,6 +80,41 @@ class ObserverDesign:
     K: tuple = ()  # per configuration: the steady-state gain (6x2)
     S_inv: tuple = ()  # per configuration: the steady innovation covariance's inverse (2x2)
     P_post: tuple = ()  # per configuration: the steady covariance after the update (6x6)
+    schedule: "LineSchedule | None" = None  # the lines' describing-function restrictions
+
+
+DESCRIBING_POINTS = 16  # grid points per configuration of the describing-function schedule
+
+
+@dataclass(frozen=True)
+class LineSchedule:
+    """`[estimator] observer_line_model = "describing"` on a rig with a nonlinear (physical)
+    line: the restriction of configuration k's line is its describing-function equivalent
+    C_eq(dp_hat) (`model.describing`, the line law dp = R_l Q + R_q Q|Q| at the static
+    pressure) at the estimated amplitude dp_hat of p_s - p_r, and Ad, Qd follow it.
+
+    dp_hat = (pi / 2) times the low-pass (time constant `observer_describing_time`) of
+    |p_s - p_r| of the updated state (the mean of |sin| is 2 / pi); the matrices are tabulated
+    per configuration on a grid uniform in u = (dp_hat / dp_max)^(1/4) (C_eq changes fastest at
+    small dp_hat; two square roots on the target) and interpolated linearly, configuration c's
+    segment after c - 1's on one axis x = u + c (1 + h) (one table, as the law's gain table).
+    A configuration without a nonlinear line (all shut, a laminar pipe) has constant rows."""
+
+    laws: tuple  # per configuration: model.describing.LineLaw, or None (no line / laminar)
+    dp_max: float  # Pa: the pressure difference of u = 1 (the static absolute pressure)
+    alpha: float  # low-pass coefficient per sample
+    points: int
+    entries: tuple  # (i, j) of the Ad entries that vary, then of Qd's (upper triangle)
+    n_ad: int  # how many of `entries` are Ad's
+    values: np.ndarray  # (len(entries), points x configurations)
+
+    @property
+    def step(self) -> float:
+        return 1.0 / (self.points - 1)
+
+    def restriction(self, k: int, u: float) -> float:
+        law = self.laws[k]
+        return float(law.C_eq((u**4) * self.dp_max)) if law is not None else math.nan
 
 
 def augmented(rig: Rig, C_r: float) -> np.ndarray:
@@ -105,22 +141,62 @@ def van_loan(Aa: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     return Ad, Ad @ E[:n, n:]
 
 
+def _line_laws(rig: Rig, restrictions, cfg: EstimatorConfig) -> tuple | None:
+    """Per configuration the nonlinear line's LineLaw (configuration k < number of pipes is
+    pipe k alone), None elsewhere; None overall when every line is laminar."""
+    laws = line_laws(rig)
+    out = [laws[k] if k < len(laws) and laws[k].nonlinear and c > 0 else None
+           for k, c in enumerate(restrictions)]
+    return tuple(out) if any(out) else None
+
+
+def _schedule(rig: Rig, restrictions, cfg: EstimatorConfig, Qc: np.ndarray, dt: float
+              ) -> tuple[LineSchedule | None, list]:
+    """(the schedule or None, the restriction of each configuration at dp_hat = 0: a
+    nonlinear line's 1 / R_l). No schedule with `observer_line_model = "small_signal"` or the
+    steady gain (a gain per configuration)."""
+    laws = _line_laws(rig, restrictions, cfg)
+    if laws is None:
+        return None, [float(c) for c in restrictions]
+    small = [laws[k].small_signal if laws[k] else float(c) for k, c in enumerate(restrictions)]
+    if cfg.observer_line_model != "describing" or cfg.observer_gain != "propagated":
+        return None, small
+    n = DESCRIBING_POINTS
+    u = np.linspace(0.0, 1.0, n)
+    dp_max = rig.file.rig.atmospheric_pressure + rig.static_gauge_pressure
+    mats = []
+    for k, c in enumerate(restrictions):
+        cs = [float(laws[k].C_eq(v**4 * dp_max)) if laws[k] else float(c) for v in u]
+        mats.append([van_loan(augmented(rig, ck), Qc, dt) for ck in cs])
+    flat = [(Ad, Qd) for per in mats for Ad, Qd in per]
+    ad = [(i, j) for i in range(NZO) for j in range(NZO)
+          if np.ptp([A[i, j] for A, _ in flat]) > 0]
+    qd = [(i, j) for i, j in _tri() if np.ptp([Q[i, j] for _, Q in flat]) > 0]
+    vals = np.array([[A[i, j] for i, j in ad] + [Q[i, j] for i, j in qd] for A, Q in flat]).T
+    sch = LineSchedule(laws, dp_max, min(1.0, dt / cfg.observer_describing_time), n,
+                       tuple(ad + qd), len(ad), vals)
+    return sch, small
+
+
 def design(rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
            sample_rate: float | None = None) -> ObserverDesign:
-    """The observer of `rig` for the configurations with restrictions C_r (one per index)."""
+    """The observer of `rig` for the configurations with restrictions C_r (one per index); a
+    nonlinear line is modelled by its describing function (`LineSchedule`), its steady
+    numbers (gain, noise floor) at dp_hat = 0."""
     cfg = cfg or rig.file.estimator
     fs = float(sample_rate or cfg.sample_rate)
     dt = 1.0 / fs
     sens = rig.file.sensors
     qm = cfg.observer_model_noise
     Qc = np.diag([qm, qm, qm, qm, 0.0, cfg.observer_base_noise / YD_SCALE**2])
+    schedule, restrictions = _schedule(rig, restrictions, cfg, Qc, dt)
     Ads, Qds = zip(*(van_loan(augmented(rig, float(c)), Qc, dt) for c in restrictions))
     d = ObserverDesign(tuple(float(c) for c in restrictions), dt, Ads, Qds,
                        np.array(measurement_variances(sens)), cfg.observer_move_uncertainty,
                        (), sens.lvdt_range, sens.pressure_range, cfg.observer_gain)
     w_tr = math.sqrt(N.value(rig, "omega_tr_sq"))  # where the valve decision is made
     K, S_inv, P_post = zip(*(steady_filter(d, k)[0:3] for k in range(len(Ads))))
-    d = dataclasses.replace(d, K=K, S_inv=S_inv, P_post=P_post)
+    d = dataclasses.replace(d, K=K, S_inv=S_inv, P_post=P_post, schedule=schedule)
     return dataclasses.replace(d, y_noise=tuple(y_noise(d, k, w_tr) for k in range(len(Ads))))
 
 
@@ -185,6 +261,7 @@ class ObserverUpdate(NamedTuple):
     nis: object  # normalised innovation squared of this sample (SX; 0 if implausible)
     plausible: object  # the sample was used (SX)
     P_steady: tuple = ()  # "steady": per configuration, the constant covariance after the update
+    dpa: object = None  # with a LineSchedule: the low-passed |p_s - p_r| (Pa) after the update
 
 
 class BaseMotionObserver:
@@ -204,12 +281,14 @@ class BaseMotionObserver:
 
     @property
     def size(self) -> int:
-        # z, (its covariance,) the configuration last propagated
-        return NZO + (0 if self.steady else len(_tri())) + 1
+        # z, (its covariance,) (the low-passed |p_s - p_r|,) the configuration last propagated
+        return (NZO + (0 if self.steady else len(_tri())) + (self.d.schedule is not None)
+                + 1)
 
     def initial_state(self) -> list[float]:
         cov = [] if self.steady else [float(P0[i]) if i == j else 0.0 for i, j in _tri()]
-        return [0.0] * NZO + cov + [float(self.initial_config)]
+        dpa = [] if self.d.schedule is None else [0.0]
+        return [0.0] * NZO + cov + dpa + [float(self.initial_config)]
 
     def update(self, X, x_meas, p_meas, ref):
         """Measurement update (SX): (ObserverUpdate, y_hat (m), ydot_hat (m/s)). x_meas: LVDT
@@ -227,22 +306,52 @@ class BaseMotionObserver:
             zu, Pu, nis, plaus = measurement_update(z, P, x_meas, p_meas, ref, d.Rm, d.x_limit,
                                                     d.p_limit)
             upd = ObserverUpdate(zu, Pu, last, nis, plaus)
+            sch = d.schedule
+            if sch is not None:
+                dpa = X[NZO + len(_tri())]
+                dp = ca.fabs(zu[2] - zu[3]) * SCALE[2]
+                upd = upd._replace(dpa=dpa + sch.alpha * (ca.if_else(plaus, dp, dpa) - dpa))
         return upd, zu[4] * W_SCALE, zu[5] * YD_SCALE
+
+    def scheduled(self, config, dpa):
+        """(Ad, Qd) of `config` (SX) at the low-passed |p_s - p_r| dpa (Pa): the
+        LineSchedule's tables interpolated at u = (dp_hat / dp_max)^(1/4), dp_hat =
+        (pi / 2) dpa; the entries that do not vary are the constants of configuration 0."""
+        d, sch = self.d, self.d.schedule
+        u = ca.sqrt(ca.sqrt(ca.fmin(0.5 * math.pi * dpa / sch.dp_max, 1.0)))
+        if getattr(self, "_table", None) is None:
+            grid = sch.step * np.arange(sch.points * len(d.Ad))  # uniform: no search
+            self._table = ca.interpolant("pneugen_line_schedule", "linear", [grid],
+                                         sch.values.ravel(order="F"), {"lookup_mode": ["exact"]})
+        v = self._table(u + config * (1.0 + sch.step))
+        Ad, Qd = ca.SX(ca.DM(d.Ad[0])), ca.SX(ca.DM(d.Qd[0]))
+        for n, (i, j) in enumerate(sch.entries):
+            if n < sch.n_ad:
+                Ad[i, j] = v[n]
+            else:
+                Qd[i, j] = Qd[j, i] = v[n]
+        return Ad, Qd
 
     def predict(self, upd, config):
         """The next state (SX): z (and P) propagated one sample under `config` (the acting one).
         "propagated": at a move the linearised pressure equalisation is not trusted: p_r's
         variance grows by (move_uncertainty (p_s - p_r))^2."""
         zu, Pu, last = upd[:3]
-        F = _sel_mat(config, self.d.Ad)
+        if self.d.schedule is not None:
+            F, Qd = self.scheduled(config, upd.dpa)
+        else:
+            F = _sel_mat(config, self.d.Ad)
         if Pu is None:
             return ca.vertcat(ca.mtimes(F, zu), config)
+        if self.d.schedule is None:
+            Qd = _sel_mat(config, self.d.Qd, symmetric=True)
         moved = config != last
         dp = self.d.move_uncertainty * (zu[2] - zu[3])
         Pm = ca.SX(Pu)
         Pm[3, 3] = Pu[3, 3] + ca.if_else(moved, dp * dp, 0.0)
-        Pp = ca.mtimes(F, ca.mtimes(Pm, F.T)) + _sel_mat(config, self.d.Qd, symmetric=True)
-        return ca.vertcat(ca.mtimes(F, zu), *[Pp[i, j] for i, j in _tri()], config)
+        Pp = ca.mtimes(F, ca.mtimes(Pm, F.T)) + Qd
+        dpa = [] if self.d.schedule is None else [upd.dpa]
+        return ca.vertcat(ca.mtimes(F, zu), *[Pp[i, j] for i, j in _tri()], *dpa, config)
 
     def step_function(self, name: str = "pneugen_observer_step") -> ca.Function:
         """(state, x_meas, p_meas, ref, config) -> (state_next, y_hat, ydot_hat)."""

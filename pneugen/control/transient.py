@@ -54,6 +54,7 @@ from ..estimators.windowed import CasadiOps
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
+from ..model.describing import line_laws
 from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      steady_update)
 from .switching import SwitchingController
@@ -179,36 +180,122 @@ class TransientDesign:
     burst: float
     x_limit: float  # plausible |LVDT deviation| (m)
     p_limit: float  # plausible |pressure deviation| (Pa)
+    schedule: "LawSchedule | None" = None  # `[controller] line_model = "describing"`
+
+
+def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_ref: float):
+    """(Ad, Ed, Eh, P, OmegaPoly) of one restriction (scaled state): Ad = exp(A dt), its powers
+    at the delay and the horizon, the Lyapunov matrix of the weight x^2 (A shifted by
+    LYAP_SHIFT), and the forced response's polynomials."""
+    import scipy.linalg as sla  # heavy: only where the design is built
+
+    A, B = N.linear_matrices(rig, C_r)
+    As = np.diag(1.0 / SCALE) @ A @ np.diag(SCALE)
+    ad = sla.expm(As * dt)
+    Pl = sla.solve_continuous_lyapunov((As - LYAP_SHIFT * np.eye(4)).T,
+                                       -np.diag([1.0, 0.0, 0.0, 0.0]))
+    return (ad, np.linalg.matrix_power(ad, delay), np.linalg.matrix_power(ad, horizon), Pl,
+            omega_poly(A, B, omega_ref))
+
+
+SCHEDULE_POINTS = 16  # grid points per configuration of the describing-function schedule
+
+
+@dataclass(frozen=True)
+class LawSchedule:
+    """`[controller] line_model = "describing"` on a rig with a nonlinear line: every matrix of
+    the law (Ad, Ed, Eh, P, the forced response's polynomials) of configuration k at its line's
+    describing-function C_eq(dp_hat) (`model.describing`), dp_hat = (pi / 2) times the
+    low-passed |p_s - p_r| of the law's observer (time constant `describing_time`). Tabulated on
+    a grid uniform in u = (dp_hat / dp_max)^(1/4) per configuration (rows: Ad, Ed, Eh row by
+    row, P's upper triangle, den_r, den_i, num_r, num_i per state), interpolated linearly,
+    configuration c's segment after c - 1's on one axis (as `GainTable`); a configuration
+    without a nonlinear line has constant columns. One call per configuration."""
+
+    dp_max: float  # Pa (the static absolute pressure)
+    alpha: float  # low-pass coefficient per sample
+    points: int
+    shapes: tuple  # the degrees of (den_r, den_i, num_r, num_i) (one model)
+    values: np.ndarray  # (rows, points x configurations)
+
+    @property
+    def step(self) -> float:
+        return 1.0 / (self.points - 1)
+
+
+def _flatten(ad, ed, eh, pl, poly) -> list[float]:
+    tri = [pl[i, j] for i in range(4) for j in range(i, 4)]
+    return ([*ad.ravel(), *ed.ravel(), *eh.ravel(), *tri, *poly.den_r, *poly.den_i]
+            + [c for r in poly.num_r for c in r] + [c for r in poly.num_i for c in r])
+
+
+def _law_schedule(rig: Rig, cfg: ControllerConfig, configs, laws, dt: float, delay: int,
+                  horizon: int, omega_ref: float) -> LawSchedule | None:
+    if (cfg.line_model != "describing" or cfg.observer_gain != "propagated"
+            or cfg.shared_observer or not any(law.nonlinear for law in laws)):
+        return None
+    dp_max = rig.file.rig.atmospheric_pressure + rig.static_gauge_pressure
+    u = np.linspace(0.0, 1.0, SCHEDULE_POINTS)
+    cols, shapes = [], None
+    for k, c in enumerate(configs):
+        line = laws[k] if k < len(laws) and laws[k].nonlinear else None
+        for v in u:
+            C = float(line.C_eq(v**4 * dp_max)) if line is not None else c.C_r
+            m = _matrices(rig, C, dt, delay, horizon, omega_ref)
+            shapes = (len(m[4].den_r), len(m[4].den_i), len(m[4].num_r[0]), len(m[4].num_i[0]))
+            cols.append(_flatten(*m))
+    return LawSchedule(dp_max, min(1.0, dt / cfg.describing_time), SCHEDULE_POINTS, shapes,
+                       np.array(cols).T)
+
+
+def scheduled_matrices(d: TransientDesign, table: ca.Function, dpa):
+    """The design with Ad, Ed, Eh, P and polys of every configuration at the low-passed
+    |p_s - p_r| dpa (Pa, SX): `LawSchedule`'s table at u = ((pi / 2) dpa / dp_max)^(1/4)."""
+    sch = d.schedule
+    u = ca.sqrt(ca.sqrt(ca.fmin(0.5 * math.pi * dpa / sch.dp_max, 1.0)))
+    nr, ni, mr, mi = sch.shapes
+    Ad, Ed, Eh, P, polys = [], [], [], [], []
+    for k in range(len(d.configs)):
+        v = table(u + k * (1.0 + sch.step))
+        mats = [ca.reshape(v[16 * n:16 * n + 16], 4, 4).T for n in range(3)]
+        Pl, q = ca.SX(4, 4), 48
+        for i in range(4):
+            for j in range(i, 4):
+                Pl[i, j] = Pl[j, i] = v[q]
+                q += 1
+        den_r, den_i = [v[q + n] for n in range(nr)], [v[q + nr + n] for n in range(ni)]
+        q += nr + ni
+        num_r = [[v[q + i * mr + n] for n in range(mr)] for i in range(4)]
+        q += 4 * mr
+        num_i = [[v[q + i * mi + n] for n in range(mi)] for i in range(4)]
+        Ad.append(mats[0])
+        Ed.append(mats[1])
+        Eh.append(mats[2])
+        P.append(Pl)
+        polys.append(OmegaPoly(d.polys[k].omega_ref, den_r, den_i, num_r, num_i))
+    return dataclasses.replace(d, Ad=tuple(Ad), Ed=tuple(Ed), Eh=tuple(Eh),
+                               P=tuple(P[:d.n_pipes]), polys=tuple(polys))
 
 
 def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1000.0
            ) -> TransientDesign:
     """The law's matrices for the rig (the controller's rig: the file's, or the start-up mass)."""
-    import scipy.linalg as sla  # heavy: only where the design is built
-
     cfg = cfg or rig.file.controller
     fs = float(sample_rate)
     dt = 1.0 / fs
-    configs = [Configuration(p.name, p.restriction, 1 << k) for k, p in enumerate(rig.pipes)]
+    laws = line_laws(rig)
+    configs = [Configuration(p.name, laws[k].small_signal if laws[k].nonlinear else p.restriction,
+                             1 << k) for k, p in enumerate(rig.pipes)]
     if rig.file.valves.allow_closed:
         configs.append(Configuration("closed", 0.0, 0))
     T = np.diag(SCALE)
     Ti = np.diag(1.0 / SCALE)
     omega_ref = math.sqrt(N.value(rig, "omega_tr_sq"))
-    Ad, Ed, Eh, P, polys = [], [], [], [], []
     tm = Timing.of(rig, fs, cfg)
     delay, horizon = tm.valve_delay, tm.horizon
-    Q = np.diag([1.0, 0.0, 0.0, 0.0])
-    for k, c in enumerate(configs):
-        A, B = N.linear_matrices(rig, c.C_r)
-        As = Ti @ A @ T
-        ad = sla.expm(As * dt)
-        Ad.append(ad)
-        Ed.append(np.linalg.matrix_power(ad, delay))
-        Eh.append(np.linalg.matrix_power(ad, horizon))
-        if k < len(rig.pipes):
-            P.append(sla.solve_continuous_lyapunov((As - LYAP_SHIFT * np.eye(4)).T, -Q))
-        polys.append(omega_poly(A, B, omega_ref))
+    Ad, Ed, Eh, P, polys = zip(*(_matrices(rig, c.C_r, dt, delay, horizon, omega_ref)
+                                  for c in configs))
+    P = P[:len(rig.pipes)]
     sens = rig.file.sensors
     var_x, var_p = measurement_variances(sens)
     qx, qw = cfg.observer_model_noise, cfg.observer_excitation_noise
@@ -216,6 +303,7 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
         configs=tuple(configs), n_pipes=len(rig.pipes), dt=dt, delay=delay, horizon=horizon,
         gap=tm.min_gap,
         Ad=tuple(Ad), Ed=tuple(Ed), Eh=tuple(Eh), P=tuple(P), polys=tuple(polys),
+        schedule=_law_schedule(rig, cfg, configs, laws, dt, delay, horizon, omega_ref),
         row_scale=SCALE / W_SCALE, Qd=np.array([qx, qx, qx, qx, qw, qw]) * dt,
         Rm=np.array([var_x, var_p]), nis_alpha=min(1.0, dt / cfg.observer_nis_time),
         recover=tm.observer_recover,
@@ -234,13 +322,14 @@ class StateLayout:
     w; then the scalars."""
 
     observer: str = "propagated"
+    describing: bool = False  # a LawSchedule: the low-passed |p_s - p_r| (Pa), "dpa"
 
     @property
     def names(self) -> list[str]:
         obs = {"propagated": [f"z{i}" for i in range(NZ)] + [f"P{i}{j}" for i, j in _tri_index()],
                "steady": [f"z{i}" for i in range(NZ)] + ["obs_age"],
                "shared": ["w0", "w1"]}[self.observer]
-        return obs + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
+        return obs + ["dpa"] * self.describing + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
                       "healthy_for"]
 
     @property
@@ -275,26 +364,36 @@ def _sel(idx, values):
 
 def _sel_mat(idx, mats, symmetric: bool = False):
     """Elementwise selection of constant matrices by a symbolic index."""
-    r, c = np.shape(mats[0])
+    r, c = mats[0].shape
     M = ca.SX(r, c)
     for i in range(r):
         for j in range(c):
             if symmetric and j < i:
                 M[i, j] = M[j, i]
                 continue
-            vals = [float(m[i, j]) for m in mats]
-            if all(v == vals[0] for v in vals):
+            vals = [_num(m[i, j]) for m in mats]
+            if all(isinstance(v, float) and v == vals[0] for v in vals):
                 M[i, j] = vals[0]
             else:
                 M[i, j] = _sel(idx, vals)
     return M
 
 
+def _num(v):
+    """A matrix entry as a float, or as it is (SX: a scheduled entry)."""
+    return v if isinstance(v, ca.SX) else float(v)
+
+
+def _const(M):
+    """A constant matrix as DM, an SX one (scheduled) as it is."""
+    return M if isinstance(M, ca.SX) else ca.DM(M)
+
+
 def selected_poly(polys, idx, rows=None) -> OmegaPoly:
     """The OmegaPoly of configuration idx (symbolic): every coefficient an if_else chain over
     the configurations' (same degrees: one model, different C_r); rows: the states kept."""
     def pick(arrs):
-        return [_sel(idx, [float(a[k]) for a in arrs]) for k in range(len(arrs[0]))]
+        return [_sel(idx, [_num(a[k]) for a in arrs]) for k in range(len(arrs[0]))]
 
     p0 = polys[0]
     rows = range(len(p0.num_r)) if rows is None else rows
@@ -418,7 +517,14 @@ class TransientLaw:
             rig, dataclasses.replace(self.cfg, hysteresis=self.cfg.target_hysteresis), self.fs)
         self.observer = "shared" if self.cfg.shared_observer else self.cfg.observer_gain
         self.shared = self.observer == "shared"
-        self.layout = StateLayout(self.observer)
+        self.layout = StateLayout(self.observer, self.d.schedule is not None)
+        self.m = self.d  # the matrices a step uses (`scheduled_matrices` with a LawSchedule)
+        if self.d.schedule is not None:
+            sch = self.d.schedule
+            self._schedule_fn = ca.interpolant(
+                "pneugen_law_schedule", "linear", [sch.step * np.arange(sch.points
+                                                                        * self.n_configs)],
+                sch.values.ravel(order="F"), {"lookup_mode": ["exact"]})
         if self.shared:
             self._shared_design(rig)
         elif self.observer == "steady":
@@ -460,6 +566,7 @@ class TransientLaw:
             st += [0.0]  # obs_age
         if self.observer == "propagated":
             st += [float(P0[i]) if i == j else 0.0 for i, j in _tri_index()]
+        st += [0.0] * self.layout.describing  # dpa
         safe = float(self.paper.safe)
         st += self.paper.initial_state()
         st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover)]
@@ -480,6 +587,8 @@ class TransientLaw:
         (healthy, nis, J_stay)); the command does not depend on `applied`, the next state
         does."""
         z, Pm, g = self._unpack(X)
+        if self.d.schedule is not None:
+            self.m = scheduled_matrices(self.d, self._schedule_fn, g["dpa"])
         omega = 2 * math.pi * ca.fmax(f_hat, 0.05)
         c1, s1, Pis = self._forced(omega)
         J_noise = None
@@ -512,6 +621,10 @@ class TransientLaw:
         else:
             zp, Pp = self._predict(zu, Pu, Pis, c1, s1, acting)
             obs_next = [zp, *[Pp[i, j] for i, j in _tri_index()]]
+        if self.d.schedule is not None:
+            dp = ca.fabs(zu[2] - zu[3]) * SCALE[2]
+            obs_next.append(g["dpa"] + self.d.schedule.alpha * (dp - g["dpa"]))
+            self.m = self.d
         state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for)
         return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
@@ -524,6 +637,8 @@ class TransientLaw:
         if self.shared:
             return None, None, {name: X[self.layout.index(name)] for name in names + ["w0", "w1"]}
         g = {name: X[self.layout.index(name)] for name in names}
+        if self.layout.describing:
+            g["dpa"] = X[self.layout.index("dpa")]
         z = X[0:NZ]
         if self.observer == "steady":
             g["obs_age"] = X[self.layout.index("obs_age")]
@@ -621,7 +736,7 @@ class TransientLaw:
         th2 = th * th
         c1 = 1 - th2 / 2 * (1 - th2 / 12 * (1 - th2 / 30))
         s1 = th * (1 - th2 / 6 * (1 - th2 / 20 * (1 - th2 / 42)))
-        return c1, s1, [self._pi(poly, omega) for poly in d.polys]
+        return c1, s1, [self._pi(poly, omega) for poly in self.m.polys]
 
     def _pi(self, poly: OmegaPoly, omega) -> ca.SX:
         """Pi_c(omega) (4x2, scaled rows) as an SX matrix."""
@@ -640,7 +755,7 @@ class TransientLaw:
         if delta <= 0:
             return 0.0
         n = self.d.n_pipes
-        poly = selected_poly(self.d.polys[:n], target, rows=(0,))
+        poly = selected_poly(self.m.polys[:n], target, rows=(0,))
         (re, im), = pi_matrix(poly, omega * (1.0 + delta), self.d.row_scale)
         now = _sel(target, Pis[:n])
         s = (re - now[0, 0]) * w[0] + (im - now[0, 1]) * w[1]
@@ -653,7 +768,8 @@ class TransientLaw:
         from Pu)."""
         d = self.d
         xi, w = zu[0:4], zu[4:6]
-        P_t = _sel_mat(target, d.P, symmetric=True)
+        m = self.m
+        P_t = _sel_mat(target, m.P, symmetric=True)
         cd, sd = _rot_pow(c1, s1, d.delay)
         ch, sh = _rot_pow(c1, s1, d.delay + d.horizon)
         w_d = _rotate(w, cd, sd)
@@ -663,11 +779,11 @@ class TransientLaw:
         Pwd = [ca.mtimes(Pi, w_d) for Pi in Pis]
         Pwh = [ca.mtimes(Pi, w_h) for Pi in Pis]
         # the state when a command issued now acts (nothing in flight: the current command)
-        xi_d = _sel(cmd, Pwd) + ca.mtimes(_sel_mat(cmd, d.Ed), xi - _sel(cmd, Pw))
+        xi_d = _sel(cmd, Pwd) + ca.mtimes(_sel_mat(cmd, m.Ed), xi - _sel(cmd, Pw))
         ref_h = _sel(target, Pwh[:d.n_pipes])
         J = []
         for k in range(len(Pis)):
-            e = Pwh[k] + ca.mtimes(ca.DM(d.Eh[k]), xi_d - Pwd[k]) - ref_h
+            e = Pwh[k] + ca.mtimes(_const(m.Eh[k]), xi_d - Pwd[k]) - ref_h
             J.append(ca.mtimes(e.T, ca.mtimes(P_t, e)))
         J_stay = _sel(cmd, J)
         best, J_best = 0.0, J[0]
@@ -726,7 +842,7 @@ class TransientLaw:
         """4. observer prediction to the next sample under the configuration that acts."""
         d = self.d
         Pi_a = _sel(applied, Pis)
-        Ad_a = _sel_mat(applied, d.Ad)
+        Ad_a = _sel_mat(applied, self.m.Ad)
         R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
         G = ca.mtimes(Pi_a, R) - ca.mtimes(Ad_a, Pi_a)
         F = ca.vertcat(ca.horzcat(Ad_a, G), ca.horzcat(ca.SX(2, 4), R))
@@ -738,7 +854,7 @@ class TransientLaw:
         """4'. the state alone to the next sample under the configuration that acts."""
         d = self.d
         Pi_a = _sel(applied, Pis)
-        Ad_a = _sel_mat(applied, d.Ad)
+        Ad_a = _sel_mat(applied, self.m.Ad)
         w = zu[4:6]
         xi = ca.mtimes(Ad_a, zu[0:4] - ca.mtimes(Pi_a, w))
         w_n = _rotate(w, c1, s1)

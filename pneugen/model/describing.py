@@ -11,10 +11,13 @@ restriction (Eq. 2, C_r = Q / dp) of
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 import sympy as sp
 
+from ..symbolic import sympy_to_casadi
 from .flow import R_AIR, Connection
 
 theta, Q_hat, R_l, R_q = sp.symbols("theta Q_hat R_l R_q", positive=True)
@@ -44,3 +47,68 @@ def fit_line_law(conn: Connection, p_mean: float, mu: float, temperature: float,
     (rl, rq), *_ = np.linalg.lstsq(A, np.ones(len(dp)), rcond=None)
     q_law = 2 * dp / (rl + np.sqrt(rl**2 + 4 * rq * dp))
     return float(rl), float(rq), float(np.max(np.abs(q_law / q - 1)))
+
+
+dp_hat = sp.Symbol("dp_hat", positive=True)
+
+
+def equivalent_restriction_at_pressure() -> sp.Expr:
+    """C_eq as a function of the amplitude dp_hat of the pressure difference across the line:
+    the positive root of C = C_eq(Q_hat = C dp_hat), i.e. of k R_q dp_hat C^2 + R_l C - 1 = 0
+    (k = 8 / (3 pi)), derived here: C = 2 / (R_l + sqrt(R_l^2 + 4 k R_q dp_hat)); R_q = 0 gives
+    1 / R_l (the laminar restriction of Eq. 2)."""
+    C = sp.Symbol("C", positive=True)
+    roots = sp.solve(sp.Eq(C, equivalent_restriction().subs(Q_hat, C * dp_hat)), C)
+    (root,) = [r for r in roots if r.subs({R_l: 1, R_q: 1, dp_hat: 1}).evalf() > 0]
+    # rationalised: the form without cancellation as R_q dp_hat -> 0 (float32 on the board)
+    k = first_harmonic_factor()
+    closed = 2 / (R_l + sp.sqrt(R_l**2 + 4 * k * R_q * dp_hat))
+    assert sp.simplify(root - closed) == 0
+    return closed
+
+
+@dataclass(frozen=True)
+class LineLaw:
+    """dp = R_l Q + R_q Q|Q| of one line (Pa, m^3/s at the static pressure): fitted to the
+    physical law (`fit_line_law`), or Eq. (2) for a laminar pipe (R_l = 1 / C_r, R_q = 0)."""
+
+    R_l: float
+    R_q: float
+
+    @property
+    def small_signal(self) -> float:
+        """The restriction as dp -> 0 (m^5/(N s))."""
+        return 1.0 / self.R_l
+
+    @property
+    def nonlinear(self) -> bool:
+        return self.R_q > 0.0
+
+    def C_eq(self, dp_amplitude):
+        """C_eq at the pressure-difference amplitude dp_amplitude (Pa; CasADi SX, or numbers /
+        numpy arrays: then a numpy array), from `equivalent_restriction_at_pressure`."""
+        if isinstance(dp_amplitude, (ca.SX, ca.MX)):
+            return sympy_to_casadi(_C_EQ, {R_l: self.R_l, R_q: self.R_q, dp_hat: dp_amplitude})
+        d = ca.SX.sym("dp")
+        f = ca.Function("C_eq", [d], [sympy_to_casadi(_C_EQ, {R_l: self.R_l, R_q: self.R_q,
+                                                               dp_hat: d})])
+        a = np.asarray(dp_amplitude, float)
+        return np.array(f(a.ravel()[None, :] if a.ndim else a)).reshape(a.shape)
+
+
+_C_EQ = equivalent_restriction_at_pressure()
+
+
+def line_laws(rig) -> tuple:
+    """The LineLaw of every pipe of the rig, at the static absolute pressure and the air
+    temperature: fitted for a physical line, Eq. (2) for a laminar one."""
+    f = rig.file.rig
+    p_mean = f.atmospheric_pressure + rig.static_gauge_pressure
+    out = []
+    for p in rig.pipes:
+        if p.connection is None:
+            out.append(LineLaw(1.0 / p.restriction, 0.0))
+        else:
+            rl, rq, _ = fit_line_law(p.connection, p_mean, f.air_viscosity, f.temperature)
+            out.append(LineLaw(rl, rq))
+    return tuple(out)
