@@ -288,8 +288,6 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
                              1 << k) for k, p in enumerate(rig.pipes)]
     if rig.file.valves.allow_closed:
         configs.append(Configuration("closed", 0.0, 0))
-    T = np.diag(SCALE)
-    Ti = np.diag(1.0 / SCALE)
     omega_ref = math.sqrt(N.value(rig, "omega_tr_sq"))
     tm = Timing.of(rig, fs, cfg)
     delay, horizon = tm.valve_delay, tm.horizon
@@ -852,7 +850,6 @@ class TransientLaw:
 
     def _predict_state(self, zu, Pis, c1, s1, applied):
         """4'. the state alone to the next sample under the configuration that acts."""
-        d = self.d
         Pi_a = _sel(applied, Pis)
         Ad_a = _sel_mat(applied, self.m.Ad)
         w = zu[4:6]

@@ -24,7 +24,8 @@ import numpy as np
 
 from ..model.plant import state_size
 from ..model.rigfile import Rig
-from .plant import plant
+from .native import native
+from .plant import NATIVE_MIN_WORK, plant
 from ..model.sensors import lvdt_adc, pressure_adc
 
 N_EXO = 5
@@ -118,6 +119,15 @@ def exogenous(ex) -> np.ndarray:
 REC = ("x", "v", "p_s", "p_r", "C_r", "mask", "f_hat", "valid", "healthy")
 
 
+def _advance_runner(hs: Harness, n: int) -> ca.Function:
+    """The rig's advance for a run of n samples: a physical rig's (its implicit flow laws, a
+    few hundred thousand VM instructions per sample) compiled to C when the run repays it
+    (`sim.native`, the same operations: round-off), else CasADi's virtual machine."""
+    if hs.rig.physical and n * hs.advance.n_instructions() >= NATIVE_MIN_WORK:
+        return native(hs.advance) or hs.advance
+    return hs.advance
+
+
 @dataclass
 class Overridden:
     """A controller of `run_loop` whose valves are driven to `mask` at the samples in `at`, as
@@ -156,7 +166,7 @@ def run_loop(hs: Harness, controller, ex, safe_mask: int, stop=None) -> np.ndarr
     q, hn, diag, e, mask = np.zeros(N_COUNTS), np.zeros(hs.size), np.zeros(2), np.zeros(N_EXO), \
         np.zeros(1)
     sb, sense = hs.sense.buffer()
-    ab, advance = hs.advance.buffer()
+    ab, advance = _advance_runner(hs, n).buffer()
     for buf, args in ((sb, (h, e)), (ab, (h, e, mask))):
         for i, a in enumerate(args):
             buf.set_arg(i, memoryview(a))
