@@ -49,7 +49,7 @@ def test_law_schedule_is_the_design_at_the_line_law_c_eq(phys):
     dpa = ca.SX.sym("dpa")
     m = TR.scheduled_matrices(law.d, law._schedule_fn, dpa)
     f = ca.Function("m", [dpa], [m.Ad[1], m.Eh[1], m.P[1], ca.vertcat(*m.polys[1].den_r)])
-    for u in (0.0, 2 * sch.step, 7 * sch.step):
+    for u in (0.0, 2 / (sch.points - 1), 7 / (sch.points - 1)):
         C = float(laws[1].C_eq(u**4 * sch.dp_max))
         ad, _, eh, pl, poly = TR._matrices(phys, C, law.d.dt, law.d.delay, law.d.horizon,
                                            law.d.polys[1].omega_ref)
@@ -71,7 +71,7 @@ def test_observer_schedule_follows_c_eq(phys):
     qm = phys.file.estimator.observer_model_noise
     Qc = np.diag([qm] * 4 + [0.0, phys.file.estimator.observer_base_noise / OB.YD_SCALE**2])
     for k in (0, 1):
-        for u in (0.0, 5 * sch.step):
+        for u in (0.0, 5 / (sch.points - 1)):
             C = sch.restriction(k, u)
             ad, qd = OB.van_loan(OB.augmented(phys, C), Qc, obs.d.dt)
             a, q = f(k, _dpa_at(u, sch.dp_max))

@@ -57,6 +57,7 @@ from typing import NamedTuple
 from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      steady_update)
 from ..model.describing import line_laws
+from . import schedule as SC
 from .transient import P0, _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
@@ -83,9 +84,6 @@ class ObserverDesign:
     schedule: "LineSchedule | None" = None  # the lines' describing-function restrictions
 
 
-DESCRIBING_POINTS = 16  # grid points per configuration of the describing-function schedule
-
-
 @dataclass(frozen=True)
 class LineSchedule:
     """`[estimator] observer_line_model = "describing"` on a rig with a nonlinear (physical)
@@ -108,13 +106,9 @@ class LineSchedule:
     n_ad: int  # how many of `entries` are Ad's
     values: np.ndarray  # (len(entries), points x configurations)
 
-    @property
-    def step(self) -> float:
-        return 1.0 / (self.points - 1)
-
     def restriction(self, k: int, u: float) -> float:
         law = self.laws[k]
-        return float(law.C_eq((u**4) * self.dp_max)) if law is not None else math.nan
+        return float(law.C_eq(SC.dp_at(u, self.dp_max))) if law is not None else math.nan
 
 
 def augmented(rig: Rig, C_r: float) -> np.ndarray:
@@ -161,19 +155,17 @@ def _schedule(rig: Rig, restrictions, cfg: EstimatorConfig, Qc: np.ndarray, dt: 
     small = [laws[k].small_signal if laws[k] else float(c) for k, c in enumerate(restrictions)]
     if cfg.observer_line_model != "describing" or cfg.observer_gain != "propagated":
         return None, small
-    n = DESCRIBING_POINTS
-    u = np.linspace(0.0, 1.0, n)
-    dp_max = rig.file.rig.atmospheric_pressure + rig.static_gauge_pressure
+    u, dp_max = SC.grid(), SC.dp_max(rig)
     mats = []
     for k, c in enumerate(restrictions):
-        cs = [float(laws[k].C_eq(v**4 * dp_max)) if laws[k] else float(c) for v in u]
+        cs = [float(laws[k].C_eq(SC.dp_at(v, dp_max))) if laws[k] else float(c) for v in u]
         mats.append([van_loan(augmented(rig, ck), Qc, dt) for ck in cs])
     flat = [(Ad, Qd) for per in mats for Ad, Qd in per]
     ad = [(i, j) for i in range(NZO) for j in range(NZO)
           if np.ptp([A[i, j] for A, _ in flat]) > 0]
     qd = [(i, j) for i, j in _tri() if np.ptp([Q[i, j] for _, Q in flat]) > 0]
     vals = np.array([[A[i, j] for i, j in ad] + [Q[i, j] for i, j in qd] for A, Q in flat]).T
-    sch = LineSchedule(laws, dp_max, min(1.0, dt / cfg.observer_describing_time), n,
+    sch = LineSchedule(laws, dp_max, SC.alpha(dt, cfg.observer_describing_time), len(u),
                        tuple(ad + qd), len(ad), vals)
     return sch, small
 
@@ -309,8 +301,8 @@ class BaseMotionObserver:
             sch = d.schedule
             if sch is not None:
                 dpa = X[NZO + len(_tri())]
-                dp = ca.fabs(zu[2] - zu[3]) * SCALE[2]
-                upd = upd._replace(dpa=dpa + sch.alpha * (ca.if_else(plaus, dp, dpa) - dpa))
+                dpa_n = SC.low_pass(dpa, zu[2] * SCALE[2], zu[3] * SCALE[2], sch.alpha)
+                upd = upd._replace(dpa=ca.if_else(plaus, dpa_n, dpa))
         return upd, zu[4] * W_SCALE, zu[5] * YD_SCALE
 
     def scheduled(self, config, dpa):
@@ -318,12 +310,9 @@ class BaseMotionObserver:
         LineSchedule's tables interpolated at u = (dp_hat / dp_max)^(1/4), dp_hat =
         (pi / 2) dpa; the entries that do not vary are the constants of configuration 0."""
         d, sch = self.d, self.d.schedule
-        u = ca.sqrt(ca.sqrt(ca.fmin(0.5 * math.pi * dpa / sch.dp_max, 1.0)))
         if getattr(self, "_table", None) is None:
-            grid = sch.step * np.arange(sch.points * len(d.Ad))  # uniform: no search
-            self._table = ca.interpolant("pneugen_line_schedule", "linear", [grid],
-                                         sch.values.ravel(order="F"), {"lookup_mode": ["exact"]})
-        v = self._table(u + config * (1.0 + sch.step))
+            self._table = SC.table("pneugen_line_schedule", sch.values, sch.points, len(d.Ad))
+        v = self._table(SC.at(SC.coordinate(dpa, sch.dp_max), config, sch.points))
         Ad, Qd = ca.SX(ca.DM(d.Ad[0])), ca.SX(ca.DM(d.Qd[0]))
         for n, (i, j) in enumerate(sch.entries):
             if n < sch.n_ad:

@@ -55,6 +55,7 @@ from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
 from ..model.describing import line_laws
+from . import schedule as SC
 from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      steady_update)
 from .switching import SwitchingController
@@ -198,9 +199,6 @@ def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_r
             omega_poly(A, B, omega_ref))
 
 
-SCHEDULE_POINTS = 16  # grid points per configuration of the describing-function schedule
-
-
 @dataclass(frozen=True)
 class LawSchedule:
     """`[controller] line_model = "describing"` on a rig with a nonlinear line: every matrix of
@@ -218,9 +216,6 @@ class LawSchedule:
     shapes: tuple  # the degrees of (den_r, den_i, num_r, num_i) (one model)
     values: np.ndarray  # (rows, points x configurations)
 
-    @property
-    def step(self) -> float:
-        return 1.0 / (self.points - 1)
 
 
 def _flatten(ad, ed, eh, pl, poly) -> list[float]:
@@ -234,17 +229,16 @@ def _law_schedule(rig: Rig, cfg: ControllerConfig, configs, laws, dt: float, del
     if (cfg.line_model != "describing" or cfg.observer_gain != "propagated"
             or cfg.shared_observer or not any(law.nonlinear for law in laws)):
         return None
-    dp_max = rig.file.rig.atmospheric_pressure + rig.static_gauge_pressure
-    u = np.linspace(0.0, 1.0, SCHEDULE_POINTS)
+    dp_max, u = SC.dp_max(rig), SC.grid()
     cols, shapes = [], None
     for k, c in enumerate(configs):
         line = laws[k] if k < len(laws) and laws[k].nonlinear else None
         for v in u:
-            C = float(line.C_eq(v**4 * dp_max)) if line is not None else c.C_r
+            C = float(line.C_eq(SC.dp_at(v, dp_max))) if line is not None else c.C_r
             m = _matrices(rig, C, dt, delay, horizon, omega_ref)
             shapes = (len(m[4].den_r), len(m[4].den_i), len(m[4].num_r[0]), len(m[4].num_i[0]))
             cols.append(_flatten(*m))
-    return LawSchedule(dp_max, min(1.0, dt / cfg.describing_time), SCHEDULE_POINTS, shapes,
+    return LawSchedule(dp_max, SC.alpha(dt, cfg.describing_time), len(u), shapes,
                        np.array(cols).T)
 
 
@@ -252,11 +246,11 @@ def scheduled_matrices(d: TransientDesign, table: ca.Function, dpa):
     """The design with Ad, Ed, Eh, P and polys of every configuration at the low-passed
     |p_s - p_r| dpa (Pa, SX): `LawSchedule`'s table at u = ((pi / 2) dpa / dp_max)^(1/4)."""
     sch = d.schedule
-    u = ca.sqrt(ca.sqrt(ca.fmin(0.5 * math.pi * dpa / sch.dp_max, 1.0)))
+    u = SC.coordinate(dpa, sch.dp_max)
     nr, ni, mr, mi = sch.shapes
     Ad, Ed, Eh, P, polys = [], [], [], [], []
     for k in range(len(d.configs)):
-        v = table(u + k * (1.0 + sch.step))
+        v = table(SC.at(u, k, sch.points))
         mats = [ca.reshape(v[16 * n:16 * n + 16], 4, 4).T for n in range(3)]
         Pl, q = ca.SX(4, 4), 48
         for i in range(4):
@@ -519,10 +513,8 @@ class TransientLaw:
         self.m = self.d  # the matrices a step uses (`scheduled_matrices` with a LawSchedule)
         if self.d.schedule is not None:
             sch = self.d.schedule
-            self._schedule_fn = ca.interpolant(
-                "pneugen_law_schedule", "linear", [sch.step * np.arange(sch.points
-                                                                        * self.n_configs)],
-                sch.values.ravel(order="F"), {"lookup_mode": ["exact"]})
+            self._schedule_fn = SC.table("pneugen_law_schedule", sch.values, sch.points,
+                                         self.n_configs)
         if self.shared:
             self._shared_design(rig)
         elif self.observer == "steady":
@@ -620,8 +612,8 @@ class TransientLaw:
             zp, Pp = self._predict(zu, Pu, Pis, c1, s1, acting)
             obs_next = [zp, *[Pp[i, j] for i, j in _tri_index()]]
         if self.d.schedule is not None:
-            dp = ca.fabs(zu[2] - zu[3]) * SCALE[2]
-            obs_next.append(g["dpa"] + self.d.schedule.alpha * (dp - g["dpa"]))
+            obs_next.append(SC.low_pass(g["dpa"], zu[2] * SCALE[2], zu[3] * SCALE[2],
+                                        self.d.schedule.alpha))
             self.m = self.d
         state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for)
         return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
