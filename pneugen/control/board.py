@@ -217,7 +217,8 @@ class BoardFront:
         g2, yv, good = west.input_piece(g1, y_hat, CasadiOps)
         out = {"front_input": ca.Function(
             f"{prefix}front_input", [obs, xm, pm, ref, gl, ex],
-            [self.pack_update(upd), vec_g(g2), ca.vertcat(*ex1), yv, good, settling, y_hat],
+            ca.cse([self.pack_update(upd), vec_g(g2), ca.vertcat(*ex1), yv, good, settling,
+                    y_hat]),
             ["obs", "x_meas", "p_meas", "ref", "glob", "extra"],
             ["update", "glob_next", "extra_next", "yv", "good", "settling", "y_hat"])}
         ws, wfs, wqs = (ca.SX.sym(n, K) for n in ("w", "wf", "wq"))
@@ -227,7 +228,7 @@ class BoardFront:
         g4, ex4, outs = self.est.post(g3, exl, outs, CasadiOps)
         out["front_output"] = ca.Function(
             f"{prefix}front_output", [ws, wfs, wqs, w0, f0, L0, gl, ex],
-            [vec_g(g4), ca.vertcat(*ex4), *outs],
+            ca.cse([vec_g(g4), ca.vertcat(*ex4), *outs]),
             ["w", "wf", "wq", "w0", "f0", "L0", "glob", "extra"],
             ["glob_next", "extra_next", *west.output_names])
         u, T = ca.SX.sym("update", self.update_size), ca.SX.sym("track", 3)
@@ -235,7 +236,7 @@ class BoardFront:
         track, acting = self._track([T[0], T[1], T[2]], c, delay, self._applied(a))
         out["front_commit"] = ca.Function(
             f"{prefix}front_commit", [u, T, c, delay, a],
-            [self.observer.predict(self.unpack_update(u), acting), ca.vertcat(*track)],
+            ca.cse([self.observer.predict(self.unpack_update(u), acting), ca.vertcat(*track)]),
             ["update", "track", "config", "delay", "applied"], ["obs_next", "track_next"])
         return out
 

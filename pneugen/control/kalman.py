@@ -49,12 +49,16 @@ def measurement_update(z, P, x_meas, p_meas, ref, Rm, x_limit: float, p_limit: f
     i00, i01, i11 = S11 * idet, -S01 * idet, S00 * idet
     nis = nu0 * (i00 * nu0 + i01 * nu1) + nu1 * (i01 * nu0 + i11 * nu1)
     PH0, PH1 = P[:, 0], P[:, 2]
-    K0, K1 = PH0 * i00 + PH1 * i01, PH0 * i01 + PH1 * i11
-    zu = ca.if_else(plaus, z + K0 * nu0 + K1 * nu1, z)
+    # an implausible sample: a zero gain (z + 0 = z and P - 0 = P exactly). As products with
+    # the 0/1 flag, not branches: CasADi moves every product with an if_else(c, x, 0) inside
+    # it, one compare and select per element of z and P
+    j00, j01, j11 = (v * plaus for v in (i00, i01, i11))
+    K0, K1 = PH0 * j00 + PH1 * j01, PH0 * j01 + PH1 * j11
+    zu = z + K0 * nu0 + K1 * nu1
     Pu = ca.SX(n, n)
     for i in range(n):
         for j in range(i, n):
-            Pu[i, j] = ca.if_else(plaus, P[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j], P[i, j])
+            Pu[i, j] = P[i, j] - K0[i] * PH0[j] - K1[i] * PH1[j]
             Pu[j, i] = Pu[i, j]
     return zu, Pu, nis, plaus
 
@@ -67,3 +71,23 @@ def steady_update(z, x_meas, p_meas, ref, K, S_inv, x_limit: float, p_limit: flo
     zu = ca.if_else(plaus, z + K[:, 0] * nu0 + K[:, 1] * nu1, z)
     nis = nu0 * (S_inv[0, 0] * nu0 + 2.0 * S_inv[0, 1] * nu1) + nu1 * (S_inv[1, 1] * nu1)
     return zu, ca.if_else(plaus, nis, 0.0), plaus
+
+
+def propagate(F, P, Q=None):
+    """F P F^T (+ Q) (SX, P and Q symmetric): only the upper triangle is computed (the lower one
+    is the same expressions) and only over F's structural nonzeros (constant zeros of a
+    selected matrix dropped, `transient._sel_mat`), so a block structure such as
+    [[Ad, G], [0, R]] costs what the blocks do."""
+    n = F.size1()
+    M = ca.mtimes(F, P)
+    rows = [[k for k in range(F.size2()) if F.has_nz(j, k)] for j in range(n)]
+    out = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            acc = sum((M[i, k] * F[j, k] for k in rows[j][1:]), M[i, rows[j][0]] * F[j, rows[j][0]]) \
+                if rows[j] else ca.SX(0)
+            if Q is not None:
+                acc = acc + Q[i, j]
+            out[i, j] = acc
+            out[j, i] = acc
+    return out

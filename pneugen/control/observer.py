@@ -55,7 +55,7 @@ from ..model.rigfile import Rig
 from typing import NamedTuple
 
 from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
-                     steady_update)
+                     propagate, steady_update)
 from .transient import P0, _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
@@ -241,7 +241,7 @@ class BaseMotionObserver:
         dp = self.d.move_uncertainty * (zu[2] - zu[3])
         Pm = ca.SX(Pu)
         Pm[3, 3] = Pu[3, 3] + ca.if_else(moved, dp * dp, 0.0)
-        Pp = ca.mtimes(F, ca.mtimes(Pm, F.T)) + _sel_mat(config, self.d.Qd, symmetric=True)
+        Pp = propagate(F, Pm, _sel_mat(config, self.d.Qd, symmetric=True))
         return ca.vertcat(ca.mtimes(F, zu), *[Pp[i, j] for i, j in _tri()], config)
 
     def step_function(self, name: str = "pneugen_observer_step") -> ca.Function:

@@ -55,7 +55,7 @@ from ..model import numeric as N
 from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
 from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
-                     steady_update)
+                     propagate, steady_update)
 from .switching import SwitchingController
 
 LYAP_SHIFT = 1e-3  # 1/s: A - shift I for the Lyapunov equation (the marginal total-mass mode)
@@ -140,19 +140,28 @@ def _horner(coeffs, x):
 
 
 def pi_matrix(poly: OmegaPoly, omega, scale_rows=None):
-    """Pi(omega) = [Re X, Im X] (n x 2), numpy or CasADi omega; rows divided by scale_rows."""
-    wn = omega / poly.omega_ref
+    """Pi(omega) = [Re X, Im X] (n x 2), numpy or CasADi omega; rows divided by scale_rows.
+
+    X_i = N_i / D with N_i = nr + i wn ni, D = dr + i wn di: X_i = N_i conj(D) / |D|^2, the
+    reciprocal's parts (dr, wn di) / |D|^2 shared by the rows and each row's 1 / scale folded
+    into its numerator's coefficients (6 operations a row besides its two polynomials)."""
+    wn = omega * (1.0 / poly.omega_ref)
     Om = wn * wn
     dr, di = _horner(poly.den_r, Om), _horner(poly.den_i, Om)
-    inv = 1.0 / (dr * dr + Om * di * di)
+    inv = 1.0 / (dr * dr + Om * (di * di))
+    qr, qi = dr * inv, di * inv
+    Oqi, wqr, wqi = Om * qi, wn * qr, wn * qi
     rows = []
     for i, (nr_c, ni_c) in enumerate(zip(poly.num_r, poly.num_i)):
-        nr, ni = _horner(nr_c, Om), _horner(ni_c, Om)
-        re = (nr * dr + Om * ni * di) * inv
-        im = wn * (ni * dr - nr * di) * inv
         s = 1.0 if scale_rows is None else float(scale_rows[i])
-        rows.append((re / s, im / s))
+        nr, ni = _horner(_scaled(nr_c, s), Om), _horner(_scaled(ni_c, s), Om)
+        rows.append((nr * qr + ni * Oqi, ni * wqr - nr * wqi))
     return rows
+
+
+def _scaled(coeffs, s: float):
+    """Polynomial coefficients (numbers or SX) divided by s."""
+    return coeffs if s == 1.0 else [c / s for c in coeffs]
 
 
 @dataclass(frozen=True)
@@ -264,9 +273,27 @@ def applied_config(mask, valves):
     return out
 
 
+def _onehot(idx, n: int) -> list:
+    """[idx == 0, ..., idx == n - 2, none of them] as 0/1 numbers (SX): the indicators of `_sel`'s
+    choice (anything but 0 .. n - 2 picks the last)."""
+    hot = [idx == float(k) for k in range(n - 1)]
+    return hot + [1.0 - sum(hot[1:], hot[0]) if hot else 1.0]
+
+
+def _pick(idx, values):
+    """values[idx] (`_sel`'s choice) of numbers as sum_k [idx == k] v_k: exact (one term is
+    1 v_k, the others signed zeros) and a multiply-add per value instead of a branch."""
+    vals = [float(v) for v in values]
+    if all(v == vals[0] for v in vals):
+        return vals[0]
+    return sum((h * v for h, v in zip(_onehot(idx, len(vals)), vals) if v != 0.0), 0.0)
+
+
 def _sel(idx, values):
-    """values[idx] for a symbolic integer idx (if_else chain; values: numbers or SX of one
-    shape)."""
+    """values[idx] for a symbolic integer idx (numbers: `_pick`; SX of one shape: an if_else
+    chain, whose unused branches cannot poison the result)."""
+    if all(isinstance(v, (int, float, np.floating)) for v in values):
+        return _pick(idx, values)
     out = values[-1]
     for k in range(len(values) - 2, -1, -1):
         out = ca.if_else(idx == k, values[k], out)
@@ -274,7 +301,8 @@ def _sel(idx, values):
 
 
 def _sel_mat(idx, mats, symmetric: bool = False):
-    """Elementwise selection of constant matrices by a symbolic index."""
+    """Elementwise selection of constant matrices by a symbolic index (`_pick`); exact zeros
+    common to all stay structural zeros."""
     r, c = np.shape(mats[0])
     M = ca.SX(r, c)
     for i in range(r):
@@ -283,10 +311,8 @@ def _sel_mat(idx, mats, symmetric: bool = False):
                 M[i, j] = M[j, i]
                 continue
             vals = [float(m[i, j]) for m in mats]
-            if all(v == vals[0] for v in vals):
-                M[i, j] = vals[0]
-            else:
-                M[i, j] = _sel(idx, vals)
+            if any(v != 0.0 for v in vals):
+                M[i, j] = _pick(idx, vals)
     return M
 
 
@@ -323,6 +349,38 @@ def _rotate(w, c, s):
     return ca.vertcat(c * w[0] + s * w[1], -s * w[0] + c * w[1])
 
 
+def _reset(P, flag):
+    """P, or P0 where flag (0/1): P (1 - flag) + diag(P0) flag, the same for a finite P. Not an
+    if_else: CasADi would carry if_else(flag, 0, P_ij) into every product with P_ij, one
+    compare and select each, through the whole prediction."""
+    keep = 1.0 - flag
+    n = P.size1()
+    out = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            v = P[i, j] * keep
+            out[i, j] = v + float(P0[i]) * flag if i == j else v
+            out[j, i] = out[i, j]
+    return out
+
+
+def _rot_pows(c, s, ns):
+    """[(cos n theta, sin n theta) for n in ns]: the rotation by their greatest common divisor
+    (`_rot_pow`), then each a power of it."""
+    g = math.gcd(*ns)
+    cg, sg = _rot_pow(c, s, g)
+    return [_rot_pow(cg, sg, n // g) for n in ns]
+
+
+def _quad(P, e, Q=None):
+    """e^T P e (or, Q given, trace(P Q) = sum P_ij Q_ij) for a symmetric P (n x n): the diagonal
+    terms plus twice those above it."""
+    n = P.size1()
+    if Q is None:
+        Q = ca.mtimes(e, e.T)
+    diag = sum((P[i, i] * Q[i, i] for i in range(1, n)), P[0, 0] * Q[0, 0])
+    off = [P[i, j] * Q[i, j] for i in range(n) for j in range(i + 1, n)]
+    return diag + 2.0 * sum(off[1:], off[0]) if off else diag
 def tone_gain(c1, s1, a: float):
     """(l1, l2): the gain of the tone filter w = R w_prev + l (y - (R w_prev)_0) that puts the
     poles of its error dynamics (I - l e_0^T) R at a e^(+-i theta) (the rotation R = [[c1, s1],
@@ -610,8 +668,7 @@ class TransientLaw:
         zu, Pu, nis, plaus = measurement_update(z, Pm, x_meas, p_meas, ref, d.Rm, d.x_limit,
                                                 d.p_limit)
         nis_f, healthy_for, healthy, diverged = self._health(g, nis, plaus)
-        Pu = ca.if_else(diverged, ca.diag(ca.DM(P0)), Pu)
-        return zu, Pu, nis_f, healthy_for, healthy
+        return zu, _reset(Pu, diverged), nis_f, healthy_for, healthy
 
     def _forced(self, omega):
         """3. the one-sample rotation (c1, s1) at omega and every configuration's forced
@@ -654,21 +711,19 @@ class TransientLaw:
         d = self.d
         xi, w = zu[0:4], zu[4:6]
         P_t = _sel_mat(target, d.P, symmetric=True)
-        cd, sd = _rot_pow(c1, s1, d.delay)
-        ch, sh = _rot_pow(c1, s1, d.delay + d.horizon)
+        (cd, sd), (ch, sh) = _rot_pows(c1, s1, (d.delay, d.delay + d.horizon))
         w_d = _rotate(w, cd, sd)
         w_h = _rotate(w, ch, sh)
-        # forced responses of every configuration now, when a command acts, a horizon later
-        Pw = [ca.mtimes(Pi, w) for Pi in Pis]
+        # forced responses of every configuration when a command acts, a horizon later
         Pwd = [ca.mtimes(Pi, w_d) for Pi in Pis]
         Pwh = [ca.mtimes(Pi, w_h) for Pi in Pis]
-        # the state when a command issued now acts (nothing in flight: the current command)
-        xi_d = _sel(cmd, Pwd) + ca.mtimes(_sel_mat(cmd, d.Ed), xi - _sel(cmd, Pw))
+        # the state when a command issued now acts (nothing in flight: the current command),
+        # per configuration with its constant Ed, then the command's
+        xi_d = _sel(cmd, [Pwd[k] + ca.mtimes(ca.DM(d.Ed[k]), xi - ca.mtimes(Pis[k], w))
+                          for k in range(len(Pis))])
         ref_h = _sel(target, Pwh[:d.n_pipes])
-        J = []
-        for k in range(len(Pis)):
-            e = Pwh[k] + ca.mtimes(ca.DM(d.Eh[k]), xi_d - Pwd[k]) - ref_h
-            J.append(ca.mtimes(e.T, ca.mtimes(P_t, e)))
+        J = [_quad(P_t, Pwh[k] + ca.mtimes(ca.DM(d.Eh[k]), xi_d - Pwd[k]) - ref_h)
+             for k in range(len(Pis))]
         J_stay = _sel(cmd, J)
         best, J_best = 0.0, J[0]
         for k in range(1, len(J)):
@@ -682,7 +737,7 @@ class TransientLaw:
         # what the observer cannot resolve: the free energy of its own state error,
         # trace(P_t Cov(xi)); a move must gain more than `significance` times that
         if J_noise is None:
-            J_noise = sum(P_t[i, j] * Pu[i, j] for i in range(4) for j in range(4))
+            J_noise = _quad(P_t, None, Pu)
         floor = self.cfg.significance * (J_noise + self._frequency_floor(omega, w, target, P_t,
                                                                          Pis))
         small = J_stay < ca.fmax(self.cfg.free_threshold * E_f, floor)
@@ -731,7 +786,7 @@ class TransientLaw:
         G = ca.mtimes(Pi_a, R) - ca.mtimes(Ad_a, Pi_a)
         F = ca.vertcat(ca.horzcat(Ad_a, G), ca.horzcat(ca.SX(2, 4), R))
         zp = ca.mtimes(F, zu)
-        Pp = ca.mtimes(F, ca.mtimes(Pu, F.T)) + ca.diag(ca.DM(d.Qd))
+        Pp = propagate(F, Pu, ca.diag(ca.DM(d.Qd)))
         return zp, Pp
 
     def _predict_state(self, zu, Pis, c1, s1, applied):
