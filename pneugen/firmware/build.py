@@ -7,7 +7,10 @@ Both compile the same sources above the HAL (startup.c, main.c, app.c, fw_id.c, 
 the committed generated C) with the same flags, for Cortex-M4F (-mfpu=fpv4-sp-d16, hard float),
 -O2 -flto (the generated pieces inline into the C API's step: 1,280 instead of 1,590
 instructions per sample), -ffp-contract=off (bit-identical to the host SIL build),
--fno-math-errno (sqrtf is one instruction). Stack depth is then measured on the linked binary
+-fno-math-errno (sqrtf is one instruction). The law's step (pneugen_controller.c, one straight
+block of ~1,700 float operations) is compiled -Os (`FILE_OPT`): at -O2 GCC duplicates its
+compare-and-select paths and spills more, -Os runs ~220 fewer instructions per sample (PIL) and
+is 2.5 KiB smaller; -O3 or -Os for the other files gains nothing. Stack depth is then measured on the linked binary
 (`firmware.report`), which sees what LTO inlined. The image embeds the model file's sha256 and a sha256 of the committed generated/
 (`generated_hash`), which `pneugen flash` checks. A stale generated/ is refused before building.
 """
@@ -34,6 +37,7 @@ LDSCRIPT = SRC / "stm32f405.ld"
 COMMON = ("startup.c", "main.c", "app.c", "fw_id.c")
 HAL = {"rig": ("hal_stm32f4.c",), "pil": ("hal_pil.c",)}
 OPT = ["-O2", "-flto", "-ffp-contract=off", "-fno-math-errno"]
+FILE_OPT = {"pneugen_controller": "-Os"}  # per source file (stem): replaces -O2
 CFLAGS = ["-std=c99", *OPT, "-ffunction-sections", "-fdata-sections", "-g", *WARN, *M4_FLAGS]
 LDFLAGS = list(OPT)
 TIMER_HZ = 84_000_000  # TIM2's clock on the board (APB1 x 2)
@@ -107,7 +111,8 @@ def build_image(rig: Rig, kind: str, gen_dir: Path = GENERATED, out_dir: Path = 
         ofiles = []
         for c in sources:
             o = objs / (c.stem + ".o")
-            run([cc, *CFLAGS, *defs, f"-I{gen_dir}", f"-I{API_DIR}", f"-I{SRC}", "-c", str(c),
+            fl = [FILE_OPT.get(c.stem, f) if f == "-O2" else f for f in CFLAGS]
+            run([cc, *fl, *defs, f"-I{gen_dir}", f"-I{API_DIR}", f"-I{SRC}", "-c", str(c),
                  "-o", str(o)], f"compiling {c.name} for the {kind} image")
             ofiles.append(str(o))
         elf = tmp / f"pneugen-{kind}.elf"
