@@ -32,7 +32,7 @@ static casadi_real chain_buf[2][K][NC]; /* estimator chains, in storage order */
 static unsigned char chain_sel[K];
 static casadi_real glob_buf[2][NG];     /* estimator globals */
 static unsigned char glob_sel;
-static int pos0;                        /* storage index of the chain in position 0 */
+static unsigned pos0;                   /* storage index of the chain in position 0 */
 static casadi_real ctl_buf[2][PNEUGEN_CTL_STATE_SIZE];
 static unsigned char ctl_sel;
 #if PNEUGEN_FRONT_OBSERVER
@@ -208,19 +208,18 @@ static void est_input(casadi_real sample, casadi_real *yv, casadi_real *good) {
  * maybe restarted): its weight, frequency and likelihood */
 static void est_chains(casadi_real *yv, casadi_real *good, casadi_real *w0, casadi_real *f0,
                        casadi_real *L0) {
-  int p, k;
-  for (p = 0; p < K; ++p) {
-    k = (pos0 + p) % K;
+  int k;
+  /* the chains' updates are independent: in storage order (no position arithmetic); the
+   * generated functions never write arg or res */
+  arg[1] = yv;
+  arg[2] = good;
+  for (k = 0; k < K; ++k) {
     arg[0] = CHAIN(k);
-    arg[1] = yv;
-    arg[2] = good;
     res[0] = CHAIN_NEXT(k);
     pneugen_est_update(arg, res, iw, w, 0);
     chain_sel[k] ^= 1;
   }
   arg[0] = CHAIN(pos0);
-  arg[1] = yv;
-  arg[2] = good;
   arg[3] = GLOB;
   res[0] = CHAIN_NEXT(pos0);
   res[1] = GLOB_NEXT;
@@ -240,7 +239,8 @@ static void est_output(casadi_real *w0, casadi_real *f0, casadi_real *L0, casadi
 #if PNEUGEN_EST_CHIRP
   casadi_real phi2;
 #endif
-  int p, k, r = 0;
+  unsigned p, k;
+  int r = 0;
   for (p = 0; p < K; ++p) {
     k = (pos0 + p) % K;
     ws[p] = CHAIN(k)[PNEUGEN_EST_W_INDEX];
