@@ -41,7 +41,7 @@ def innovation(z, x_meas, p_meas, ref, x_limit: float, p_limit: float):
 def measurement_update(z, P, x_meas, p_meas, ref, Rm, x_limit: float, p_limit: float):
     """(z_u, P_u, nis, plausible) (SX): the update with H = rows (x, p_s), K = P H^T S^-1,
     P_u = P - K H P (built symmetric), nis = nu^T S^-1 nu. An implausible sample (NaN, beyond
-    the sensor's range) is skipped: z_u = z, P_u = P."""
+    the sensor's range) is skipped: z_u = z, P_u = P (a zero gain: exact for a finite P)."""
     n = z.numel()
     nu0, nu1, plaus = innovation(z, x_meas, p_meas, ref, x_limit, p_limit)
     S00, S01, S11 = P[0, 0] + Rm[0], P[0, 2], P[2, 2] + Rm[1]
@@ -84,8 +84,8 @@ def propagate(F, P, Q=None):
     out = ca.SX(n, n)
     for i in range(n):
         for j in range(i, n):
-            acc = sum((M[i, k] * F[j, k] for k in rows[j][1:]), M[i, rows[j][0]] * F[j, rows[j][0]]) \
-                if rows[j] else ca.SX(0)
+            terms = [M[i, k] * F[j, k] for k in rows[j]]
+            acc = sum(terms[1:], terms[0]) if terms else ca.SX(0)
             if Q is not None:
                 acc = acc + Q[i, j]
             out[i, j] = acc

@@ -8,10 +8,10 @@ the committed generated C) with the same flags, for Cortex-M4F (-mfpu=fpv4-sp-d1
 -O2 -flto (the generated pieces inline into the C API's step: 1,280 instead of 1,590
 instructions per sample), -ffp-contract=off (bit-identical to the host SIL build),
 -fno-math-errno (sqrtf is one instruction). The law's step (pneugen_controller.c, one straight
-block of ~1,700 float operations) is compiled -Os (`FILE_OPT`): at -O2 GCC duplicates its
-compare-and-select paths and spills more, -Os runs ~220 fewer instructions per sample (PIL) and
-is 2.5 KiB smaller; -O3 or -Os for the other files gains nothing. Stack depth is then measured on the linked binary
-(`firmware.report`), which sees what LTO inlined. The image embeds the model file's sha256 and a sha256 of the committed generated/
+block of ~1,700 float operations) is compiled -Os (`FILE_OPT`): at -O2 its code is a quarter
+longer (more spills and branches), -Os runs ~220 fewer instructions per sample (PIL) and is
+2.5 KiB smaller; -O3 or -Os for the other files gains nothing. Stack depth is then measured on
+the linked binary (`firmware.report`), which sees what LTO inlined. The image embeds the model file's sha256 and a sha256 of the committed generated/
 (`generated_hash`), which `pneugen flash` checks. A stale generated/ is refused before building.
 """
 
