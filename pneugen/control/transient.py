@@ -289,6 +289,18 @@ def _pick(idx, values):
     return sum((h * v for h, v in zip(_onehot(idx, len(vals)), vals) if v != 0.0), 0.0)
 
 
+def _blend(idx, values):
+    """`_sel`'s choice among SX values of one shape as sum_k [idx == k] v_k: the same for finite
+    values (the others count as signed zeros), a multiply-add each instead of a compare and
+    select; only where every value is finite when the chosen one is (e.g. Pi(omega) of every
+    configuration at the same omega)."""
+    hot = _onehot(idx, len(values))
+    out = hot[0] * values[0]
+    for h, v in zip(hot[1:], values[1:]):
+        out = out + h * v
+    return out
+
+
 def _sel(idx, values):
     """values[idx] for a symbolic integer idx (numbers: `_pick`; SX of one shape: an if_else
     chain, whose unused branches cannot poison the result)."""
@@ -719,9 +731,9 @@ class TransientLaw:
         Pwh = [ca.mtimes(Pi, w_h) for Pi in Pis]
         # the state when a command issued now acts (nothing in flight: the current command),
         # per configuration with its constant Ed, then the command's
-        xi_d = _sel(cmd, [Pwd[k] + ca.mtimes(ca.DM(d.Ed[k]), xi - ca.mtimes(Pis[k], w))
+        xi_d = _blend(cmd, [Pwd[k] + ca.mtimes(ca.DM(d.Ed[k]), xi - ca.mtimes(Pis[k], w))
                           for k in range(len(Pis))])
-        ref_h = _sel(target, Pwh[:d.n_pipes])
+        ref_h = _blend(target, Pwh[:d.n_pipes])
         J = [_quad(P_t, Pwh[k] + ca.mtimes(ca.DM(d.Eh[k]), xi_d - Pwd[k]) - ref_h)
              for k in range(len(Pis))]
         J_stay = _sel(cmd, J)
@@ -780,7 +792,7 @@ class TransientLaw:
     def _predict(self, zu, Pu, Pis, c1, s1, applied):
         """4. observer prediction to the next sample under the configuration that acts."""
         d = self.d
-        Pi_a = _sel(applied, Pis)
+        Pi_a = _blend(applied, Pis)
         Ad_a = _sel_mat(applied, d.Ad)
         R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
         G = ca.mtimes(Pi_a, R) - ca.mtimes(Ad_a, Pi_a)
