@@ -55,7 +55,7 @@ from ..model.rigfile import Rig
 from typing import NamedTuple
 
 from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
-                     steady_update)
+                     propagate, steady_update)
 from ..model.describing import line_laws
 from . import schedule as SC
 from .transient import P0, _sel_mat
@@ -338,7 +338,7 @@ class BaseMotionObserver:
         dp = self.d.move_uncertainty * (zu[2] - zu[3])
         Pm = ca.SX(Pu)
         Pm[3, 3] = Pu[3, 3] + ca.if_else(moved, dp * dp, 0.0)
-        Pp = ca.mtimes(F, ca.mtimes(Pm, F.T)) + Qd
+        Pp = propagate(F, Pm, Qd)
         dpa = [] if self.d.schedule is None else [upd.dpa]
         return ca.vertcat(ca.mtimes(F, zu), *[Pp[i, j] for i, j in _tri()], *dpa, config)
 
