@@ -52,7 +52,7 @@ def test_law_schedule_is_the_design_at_the_line_law_c_eq(phys):
     for u in (0.0, 2 / (sch.points - 1), 7 / (sch.points - 1)):
         C = float(laws[1].C_eq(u**4 * sch.dp_max))
         ad, _, eh, pl, poly = TR._matrices(phys, C, law.d.dt, law.d.delay, law.d.horizon,
-                                           law.d.polys[1].omega_ref)
+                                           law.d.polys[1].omega_ref, law.d.polys[1].norm)
         got = f(_dpa_at(u, sch.dp_max))
         for a, b in zip(got, (ad, eh, pl, np.array(poly.den_r))):
             np.testing.assert_allclose(np.array(a).reshape(np.shape(b)), b, rtol=1e-9,

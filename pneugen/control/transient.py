@@ -90,6 +90,7 @@ class OmegaPoly:
     den_i: np.ndarray
     num_r: list  # per state
     num_i: list
+    norm: float = 1.0  # every coefficient was divided by this (the largest of the denominator's)
 
 
 def _split_iw(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +110,8 @@ def _ss2tf(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return num, den
 
 
-def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float) -> OmegaPoly:
+def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float, norm: float | None = None
+               ) -> OmegaPoly:
     """The Re/Im polynomials of X(i omega) = (i omega I - A)^-1 (b_y + i omega b_yd), one per
     state of A (state space in any units; `omega` normalised by omega_ref)."""
     n = A.shape[0]
@@ -127,11 +129,11 @@ def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float) -> OmegaPoly:
         pw1 = omega_ref ** np.arange(deg + 2)[::-1]
         nums.append(full * pw1)
     d = np.concatenate([[0.0], den * pw])
-    k = np.max(np.abs(d))
+    k = np.max(np.abs(d)) if norm is None else norm
     d, nums = d / k, [v / k for v in nums]
     dr, di = _split_iw(d)
     nr, ni = zip(*(_split_iw(v) for v in nums))
-    return OmegaPoly(omega_ref, dr, di, list(nr), list(ni))
+    return OmegaPoly(omega_ref, dr, di, list(nr), list(ni), float(k))
 
 
 def _horner(coeffs, x):
@@ -193,10 +195,12 @@ class TransientDesign:
     schedule: "LawSchedule | None" = None  # `[controller] line_model = "describing"`
 
 
-def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_ref: float):
+def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_ref: float,
+              norm: float | None = None):
     """(Ad, Ed, Eh, P, OmegaPoly) of one restriction (scaled state): Ad = exp(A dt), its powers
     at the delay and the horizon, the Lyapunov matrix of the weight x^2 (A shifted by
-    LYAP_SHIFT), and the forced response's polynomials."""
+    LYAP_SHIFT), and the forced response's polynomials (divided by norm, default their own
+    largest denominator coefficient)."""
     import scipy.linalg as sla  # heavy: only where the design is built
 
     A, B = N.linear_matrices(rig, C_r)
@@ -205,7 +209,7 @@ def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_r
     Pl = sla.solve_continuous_lyapunov((As - LYAP_SHIFT * np.eye(4)).T,
                                        -np.diag([1.0, 0.0, 0.0, 0.0]))
     return (ad, np.linalg.matrix_power(ad, delay), np.linalg.matrix_power(ad, horizon), Pl,
-            omega_poly(A, B, omega_ref))
+            omega_poly(A, B, omega_ref, norm))
 
 
 @dataclass(frozen=True)
@@ -242,9 +246,13 @@ def _law_schedule(rig: Rig, cfg: ControllerConfig, configs, laws, dt: float, del
     cols, shapes = [], None
     for k, c in enumerate(configs):
         line = laws[k] if k < len(laws) and laws[k].nonlinear else None
+        # one normalisation of the polynomials per configuration (its small-signal design's):
+        # with A affine in C_r their coefficients are then smooth in it, and interpolate (each
+        # point's own largest coefficient would change the scale from point to point)
+        norm = _matrices(rig, c.C_r, dt, delay, horizon, omega_ref)[4].norm
         for v in u:
             C = float(line.C_eq(SC.dp_at(v, dp_max))) if line is not None else c.C_r
-            m = _matrices(rig, C, dt, delay, horizon, omega_ref)
+            m = _matrices(rig, C, dt, delay, horizon, omega_ref, norm)
             shapes = (len(m[4].den_r), len(m[4].den_i), len(m[4].num_r[0]), len(m[4].num_i[0]))
             cols.append(_flatten(*m))
     return LawSchedule(dp_max, SC.alpha(dt, cfg.describing_time), len(u), shapes,
@@ -275,7 +283,7 @@ def scheduled_matrices(d: TransientDesign, table: ca.Function, dpa):
         Ed.append(mats[1])
         Eh.append(mats[2])
         P.append(Pl)
-        polys.append(OmegaPoly(d.polys[k].omega_ref, den_r, den_i, num_r, num_i))
+        polys.append(OmegaPoly(d.polys[k].omega_ref, den_r, den_i, num_r, num_i, d.polys[k].norm))
     return dataclasses.replace(d, Ad=tuple(Ad), Ed=tuple(Ed), Eh=tuple(Eh),
                                P=tuple(P[:d.n_pipes]), polys=tuple(polys))
 
