@@ -159,3 +159,20 @@ def test_generated_c_carries_the_schedule_python_equals_double_c(phys):
     np.testing.assert_allclose(c.f_hat, py.f_hat, rtol=1e-12, atol=0)
     fl = CController(phys, "float").loop(ex, "response")
     assert np.all(np.isfinite(fl.x)) and fl.switch_times()
+
+
+@pytest.mark.parametrize("table, line, fragments", [
+    ("[controller]", 'line_model = "turbulent"',
+     ["[controller] line_model = 'turbulent'", "must be one of 'describing', 'small_signal'"]),
+    ("[controller]", "describing_time = 0.0", ["[controller] describing_time = 0.0",
+                                               "must be in [0.01, 10]"]),
+    ("[estimator]", 'observer_line_model = 3', ["observer_line_model = 3", "must be"]),
+    ("[estimator]", "observer_describing_time = -1.0",
+     ["[estimator] observer_describing_time = -1.0", "must be in [0.01, 10]"]),
+])
+def test_describing_keys_out_of_range_are_one_line_errors(write_model, table, line, fragments):
+    from .helpers import assert_one_line_error, run_cli
+
+    text = PHYS.read_text().replace(f"{table}\n", f"{table}\n{line}\n", 1)
+    cp = run_cli("formulas", "--model", write_model(text))
+    assert_one_line_error(cp, *fragments, code=2)

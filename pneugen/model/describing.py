@@ -11,6 +11,7 @@ restriction (Eq. 2, C_r = Q / dp) of
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -52,6 +53,7 @@ def fit_line_law(conn: Connection, p_mean: float, mu: float, temperature: float,
 dp_hat = sp.Symbol("dp_hat", positive=True)
 
 
+@functools.lru_cache(maxsize=1)
 def equivalent_restriction_at_pressure() -> sp.Expr:
     """C_eq as a function of the amplitude dp_hat of the pressure difference across the line:
     the positive root of C = C_eq(Q_hat = C dp_hat), i.e. of k R_q dp_hat C^2 + R_l C - 1 = 0
@@ -63,8 +65,16 @@ def equivalent_restriction_at_pressure() -> sp.Expr:
     # rationalised: the form without cancellation as R_q dp_hat -> 0 (float32 on the board)
     k = first_harmonic_factor()
     closed = 2 / (R_l + sp.sqrt(R_l**2 + 4 * k * R_q * dp_hat))
-    assert sp.simplify(root - closed) == 0
+    if sp.simplify(root - closed) != 0:  # the derivation's own check (not an assert: -O)
+        raise ArithmeticError(f"C_eq: the fixed point's root {root} is not {closed}")
     return closed
+
+
+@functools.lru_cache(maxsize=64)
+def _c_eq_function(rl: float, rq: float) -> ca.Function:
+    d = ca.SX.sym("dp")
+    return ca.Function("C_eq", [d], [sympy_to_casadi(equivalent_restriction_at_pressure(),
+                                                     {R_l: rl, R_q: rq, dp_hat: d})])
 
 
 @dataclass(frozen=True)
@@ -88,15 +98,11 @@ class LineLaw:
         """C_eq at the pressure-difference amplitude dp_amplitude (Pa; CasADi SX, or numbers /
         numpy arrays: then a numpy array), from `equivalent_restriction_at_pressure`."""
         if isinstance(dp_amplitude, (ca.SX, ca.MX)):
-            return sympy_to_casadi(_C_EQ, {R_l: self.R_l, R_q: self.R_q, dp_hat: dp_amplitude})
-        d = ca.SX.sym("dp")
-        f = ca.Function("C_eq", [d], [sympy_to_casadi(_C_EQ, {R_l: self.R_l, R_q: self.R_q,
-                                                               dp_hat: d})])
+            return sympy_to_casadi(equivalent_restriction_at_pressure(),
+                                   {R_l: self.R_l, R_q: self.R_q, dp_hat: dp_amplitude})
+        f = _c_eq_function(self.R_l, self.R_q)
         a = np.asarray(dp_amplitude, float)
         return np.array(f(a.ravel()[None, :] if a.ndim else a)).reshape(a.shape)
-
-
-_C_EQ = equivalent_restriction_at_pressure()
 
 
 def line_laws(rig) -> tuple:
