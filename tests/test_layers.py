@@ -1,8 +1,8 @@
 """Layers point down (issue 11, item 4): configuration at the bottom, then model, estimators,
 control, sim, codegen, firmware, bench, report, CLI. A module imports only from its own layer or
 below, at the top of the file; the configuration floor imports nothing above it; a function-local
-import of a pneugen module (the usual way to hide a cycle) is allowed only in the CLI and in a
-short, reasoned list."""
+import of a pneugen module (the usual way to hide a cycle) is allowed only in the CLI (where
+the commands load what they need, for start-up time)."""
 
 import ast
 from pathlib import Path
@@ -24,7 +24,6 @@ LAYERS = [
     {"report"},
     {"cli", "__main__"},
 ]
-LOCAL_IMPORT_BUDGET = 5  # function-local imports of pneugen modules outside the CLI
 
 
 def _layer(top: str) -> int:
@@ -85,8 +84,19 @@ def test_configuration_floor_imports_nothing_above_it():
             assert target in ("config", "errors"), f"{path}:{line} imports pneugen.{target}"
 
 
-def test_few_function_local_imports_outside_the_cli():
+def test_no_function_local_import_outside_the_cli():
     local = [f"{path.relative_to(PKG.parent)}:{line} pneugen.{target}"
              for path in _modules() if _top(path) not in ("cli", "__main__")
              for target, line, inside in _imports(path) if inside]
-    assert len(local) <= LOCAL_IMPORT_BUDGET, "\n".join(local)
+    assert not local, "\n".join(local)
+
+
+def test_the_control_modules_import_without_a_cycle():
+    """Each control module imports on its own in a fresh interpreter (the selection helpers and
+    P0 sit below the transient law and the observer, `control.select`, `control.kalman`)."""
+    import subprocess
+    import sys
+    for mod in ("select", "kalman", "observer", "transient", "board", "laws"):
+        r = subprocess.run([sys.executable, "-c", f"import pneugen.control.{mod}"],
+                           capture_output=True, text=True, cwd=PKG.parent)
+        assert r.returncode == 0, f"pneugen.control.{mod}: {r.stderr.strip().splitlines()[-1:]}"

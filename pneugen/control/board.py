@@ -24,7 +24,7 @@ from ..estimators.excitation import EXTRA, MoveAwareEstimator
 from ..estimators.windowed import CasadiOps
 from ..model.rigfile import Rig
 from .observer import BaseMotionObserver, ObserverUpdate
-from .transient import _sel, applied_config
+from .select import _sel, applied_config
 
 BIG = 1e9
 

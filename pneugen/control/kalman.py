@@ -14,6 +14,8 @@ import numpy as np
 SCALE = np.array([1e-3, 1e-2, 1e3, 1e3])
 W_SCALE = 1e-3
 YD_SCALE = 1e-2  # ydot (m/s) -> cm/s
+# initial covariance of both observers' filters (diagonal, scaled units^2): xi, then w or (y, ydot)
+P0 = np.array([1.0, 1.0, 100.0, 100.0, 10.0, 10.0])
 
 
 def measurement_variances(sens) -> tuple[float, float]:
@@ -76,7 +78,7 @@ def steady_update(z, x_meas, p_meas, ref, K, S_inv, x_limit: float, p_limit: flo
 def propagate(F, P, Q=None):
     """F P F^T (+ Q) (SX, P and Q symmetric): only the upper triangle is computed (the lower one
     is the same expressions) and only over F's structural nonzeros (constant zeros of a
-    selected matrix dropped, `transient._sel_mat`), so a block structure such as
+    selected matrix dropped, `select._sel_mat`), so a block structure such as
     [[Ad, G], [0, R]] costs what the blocks do."""
     n = F.size1()
     M = ca.mtimes(F, P)

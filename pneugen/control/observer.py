@@ -54,11 +54,11 @@ from ..model import numeric as N
 from ..model.rigfile import Rig
 from typing import NamedTuple
 
-from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
+from .kalman import (P0, SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      propagate, steady_update)
 from ..model.describing import line_laws
 from . import schedule as SC
-from .transient import P0, _sel_mat
+from .select import _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
 DESIGN_SHIFT = 1e-3  # 1/s: the Riccati equation is solved for Aa - shift I (marginal modes)

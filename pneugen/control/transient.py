@@ -56,12 +56,13 @@ from ..model.rigfile import Rig
 from ..config.controller import ControllerConfig
 from ..model.describing import line_laws
 from . import schedule as SC
-from .kalman import (SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
+from .kalman import (P0, SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      propagate, steady_update)
+from .observer import design as observer_design
+from .select import _blend, _num, _sel, _sel_mat, applied_config
 from .switching import SwitchingController
 
 LYAP_SHIFT = 1e-3  # 1/s: A - shift I for the Lyapunov equation (the marginal total-mass mode)
-P0 = np.array([1.0, 1.0, 100.0, 100.0, 10.0, 10.0])  # initial covariance, scaled units^2
 NZ = 6  # observer state: xi (4) + w (2)
 
 
@@ -352,79 +353,6 @@ class StateLayout:
 LAYOUT = StateLayout()  # the law with its own observer, covariance propagated
 
 
-def applied_config(mask, valves):
-    """The configuration whose valve mask is `mask` (SX or a number), or -1: `mask` is none of
-    `valves` (e.g. -1: nothing reported, or all shut without `[valves] allow_closed`). What the
-    law and the board front end follow as the configuration at the valves (`step`'s `applied`)."""
-    out = -1.0
-    for k in range(len(valves) - 1, -1, -1):
-        out = ca.if_else(mask == float(valves[k]), float(k), out)
-    return out
-
-
-def _onehot(idx, n: int) -> list:
-    """[idx == 0, ..., idx == n - 2, none of them] as 0/1 numbers (SX): the indicators of `_sel`'s
-    choice (anything but 0 .. n - 2 picks the last)."""
-    hot = [idx == float(k) for k in range(n - 1)]
-    return hot + [1.0 - sum(hot[1:], hot[0]) if hot else 1.0]
-
-
-def _pick(idx, values):
-    """values[idx] (`_sel`'s choice) of numbers as sum_k [idx == k] v_k: exact (one term is
-    1 v_k, the others signed zeros) and a multiply-add per value instead of a branch."""
-    vals = [float(v) for v in values]
-    if all(v == vals[0] for v in vals):
-        return vals[0]
-    return sum((h * v for h, v in zip(_onehot(idx, len(vals)), vals) if v != 0.0), 0.0)
-
-
-def _blend(idx, values):
-    """`_sel`'s choice among SX values of one shape as sum_k [idx == k] v_k: the same for finite
-    values (the others count as signed zeros), a multiply-add each instead of a compare and
-    select; only where every value is finite when the chosen one is (e.g. Pi(omega) of every
-    configuration at the same omega)."""
-    hot = _onehot(idx, len(values))
-    out = hot[0] * values[0]
-    for h, v in zip(hot[1:], values[1:]):
-        out = out + h * v
-    return out
-
-
-def _sel(idx, values):
-    """values[idx] for a symbolic integer idx (numbers: `_pick`; SX of one shape: an if_else
-    chain, whose unused branches cannot poison the result)."""
-    if all(isinstance(v, (int, float, np.floating)) for v in values):
-        return _pick(idx, values)
-    out = values[-1]
-    for k in range(len(values) - 2, -1, -1):
-        out = ca.if_else(idx == k, values[k], out)
-    return out
-
-
-def _sel_mat(idx, mats, symmetric: bool = False):
-    """Elementwise selection of constant matrices by a symbolic index (`_pick`); exact zeros
-    common to all stay structural zeros. Matrices of SX (a describing-function schedule's,
-    finite by construction): `_blend`."""
-    r, c = mats[0].shape
-    M = ca.SX(r, c)
-    for i in range(r):
-        for j in range(c):
-            if symmetric and j < i:
-                M[i, j] = M[j, i]
-                continue
-            vals = [_num(m[i, j]) for m in mats]
-            if any(isinstance(v, ca.SX) for v in vals):
-                M[i, j] = _blend(idx, vals)
-            elif any(v != 0.0 for v in vals):
-                M[i, j] = _pick(idx, vals)
-    return M
-
-
-def _num(v):
-    """A matrix entry as a float, or as it is (SX: a scheduled entry)."""
-    return v if isinstance(v, ca.SX) else float(v)
-
-
 def _const(M):
     """A constant matrix as DM, an SX one (scheduled) as it is."""
     return M if isinstance(M, ca.SX) else ca.DM(M)
@@ -615,7 +543,6 @@ class TransientLaw:
         variance of y's error after the update (mm^2; the tone filter's innovation variance)
         and, per target and configuration, the free energy of the observer's steady state
         error, trace(P_t Cov(xi)) (mm^2 s; the significance floor)."""
-        from .observer import design as observer_design  # observer imports this module
 
         od = observer_design(rig, self.restrictions(), rig.file.estimator, self.fs)
         self.tone_a = math.exp(-self.d.dt / self.cfg.observer_tone_time)
