@@ -15,7 +15,7 @@ from pneugen.model import numeric as N
 from pneugen.model.rigfile import load_rig, parse_rig
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.loop import run_closed
-from pneugen.sim.run import expand_modes
+from pneugen.sim.run import expand_modes, run_scenario
 from pneugen.sim.scenario import load_scenario
 
 from .helpers import MODEL, ROOT
@@ -304,3 +304,29 @@ def test_the_command_state_follows_the_valves_applied(rig, law, step):
     assert Y[law.layout.index("cmd")] == law.paper.safe
     assert Y[law.layout.index("since")] == law.d.gap
     assert Y[law.layout.index("tokens")] >= st[law.layout.index("tokens")]
+
+
+def _fig10b_on_the_calibrated_rig(away: float):
+    """Fig. 10(b) (0.05 mm at the wide pipe's resonance, the target the narrow pipe) on the
+    calibrated physical rig, the transient law with away_significance = away: (rms, narrow
+    pipe's rms, wrong-side time)."""
+    cal = load_rig(ROOT / "models" / "nieto2011_calibrated.toml")
+    cfg = dataclasses.replace(cal.file.controller, away_significance=away)
+    cal = dataclasses.replace(cal, file=dataclasses.replace(cal.file, controller=cfg))
+    sc = load_scenario(ROOT / "models" / "scenarios" / "fig10b.toml")
+    s = run_scenario(cal, sc, ["adaptive", "passive:narrow"], progress=False).summary()["modes"]
+    return (s["adaptive"]["rms_x"], s["passive:narrow"]["rms_x"],
+            s["adaptive"]["wrong_side_time"])
+
+
+def test_the_law_does_not_hold_a_configuration_away_from_the_target_for_good():
+    """At small excitation the significance floor is as large as every predicted free energy:
+    under the old rule (away_significance < 0) a damping move to the wide pipe in the first
+    0.3 s was kept for the rest of the run (29.7 s on the wrong side, rms 1.57 x the narrow
+    pipe's). Away from the target the law now stays only while that is significantly better
+    than the target (`TransientLaw._stay_away`)."""
+    rms, narrow, wrong = _fig10b_on_the_calibrated_rig(0.3)
+    old_rms, _, old_wrong = _fig10b_on_the_calibrated_rig(-1.0)
+    assert old_wrong > 25.0 and old_rms > 1.4 * narrow  # the failure this guards against
+    assert wrong < 15.0, wrong
+    assert rms < 1.3 * narrow, (rms, narrow)
