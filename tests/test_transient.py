@@ -306,12 +306,12 @@ def test_the_command_state_follows_the_valves_applied(rig, law, step):
     assert Y[law.layout.index("tokens")] >= st[law.layout.index("tokens")]
 
 
-def _fig10b_on_the_calibrated_rig(away: float):
+def _fig10b_on_the_calibrated_rig(away: str):
     """Fig. 10(b) (0.05 mm at the wide pipe's resonance, the target the narrow pipe) on the
-    calibrated physical rig, the transient law with away_significance = away: (rms, narrow
+    calibrated physical rig, the transient law with away_rule = away: (rms, narrow
     pipe's rms, wrong-side time)."""
     cal = load_rig(ROOT / "models" / "nieto2011_calibrated.toml")
-    cfg = dataclasses.replace(cal.file.controller, away_significance=away)
+    cfg = dataclasses.replace(cal.file.controller, away_rule=away)
     cal = dataclasses.replace(cal, file=dataclasses.replace(cal.file, controller=cfg))
     sc = load_scenario(ROOT / "models" / "scenarios" / "fig10b.toml")
     s = run_scenario(cal, sc, ["adaptive", "passive:narrow"], progress=False).summary()["modes"]
@@ -321,12 +321,12 @@ def _fig10b_on_the_calibrated_rig(away: float):
 
 def test_the_law_does_not_hold_a_configuration_away_from_the_target_for_good():
     """At small excitation the significance floor is as large as every predicted free energy:
-    under the old rule (away_significance < 0) a damping move to the wide pipe in the first
+    under the old rule (away_rule "until_small") a damping move to the wide pipe in the first
     0.3 s was kept for the rest of the run (29.7 s on the wrong side, rms 1.57 x the narrow
-    pipe's). Away from the target the law now stays only while that is significantly better
-    than the target (`TransientLaw._stay_away`)."""
-    rms, narrow, wrong = _fig10b_on_the_calibrated_rig(0.3)
-    old_rms, _, old_wrong = _fig10b_on_the_calibrated_rig(-1.0)
+    pipe's). Away from the target the law now stays only while that configuration still removes
+    free energy (`TransientLaw._stay_away`)."""
+    rms, narrow, wrong = _fig10b_on_the_calibrated_rig("braking")
+    old_rms, _, old_wrong = _fig10b_on_the_calibrated_rig("until_small")
     assert old_wrong > 25.0 and old_rms > 1.4 * narrow  # the failure this guards against
     assert wrong < 15.0, wrong
     assert rms < 1.3 * narrow, (rms, narrow)

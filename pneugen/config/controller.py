@@ -39,14 +39,13 @@ class ControllerConfig:
     significance: float = param("", in_range(0, 1e6), default=10.0,
                                 doc="transient law: a move must gain this many times the free "
                                     "energy of the observer's own state uncertainty")
-    away_significance: float = param("", in_range(-1.0, 100.0), default=0.3,
-                                     doc="transient law: a configuration other than the target "
-                                         "is kept only while it is predicted to leave less free "
-                                         "energy than the target by more than this many times "
-                                         "the significance floor; negative: kept until the free "
-                                         "energy is small or another move gains (the rule "
-                                         "before, which at small excitation could hold the wrong "
-                                         "pipe for good)")
+    away_rule: str = param("", one_of("braking", "until_small"), default="braking",
+                           doc="transient law: how long a configuration other than the target "
+                               "is kept: 'braking', while it is predicted to remove free energy "
+                               "(J a horizon later below J when a command would act); "
+                               "'until_small', until the free energy is small or another move "
+                               "gains (the rule before, which at small excitation could hold "
+                               "the wrong pipe for good)")
     min_gap: float = param("s", in_range(0, 10), default=0.02,
                            doc="transient law: shortest time between two valve moves")
     max_switch_rate: float = param("1/s", in_range(0.01, 1000), default=4.0,

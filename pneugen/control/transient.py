@@ -27,8 +27,8 @@ Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_
 - the decision, every sample: predict the state when a command would act (after the valve delay,
   under the current configuration), then for every c the state `horizon` later, and its J.
   Stay, unless some c cuts J by `band`; once J is below `free_threshold` of the forced response's
-  own energy, go to the target; away from the target, stay only while that is predicted to beat
-  the target by `away_significance` times the significance floor (`_stay_away`). Moves are rate limited (min_gap, a token bucket of
+  own energy, go to the target; away from the target, stay only while that configuration is
+  still removing free energy (`away_rule`, `_stay_away`). Moves are rate limited (min_gap, a token bucket of
   max_switch_rate), never made while a command is in flight, while the estimate is invalid or
   before the start-up reading;
 - a health monitor: the normalised innovation squared (NIS) of the observer, low-pass filtered;
@@ -799,26 +799,25 @@ class TransientLaw:
                                                                          Pis))
         small = J_stay < ca.fmax(self.cfg.free_threshold * E_f, floor)
         gain = J_stay - J_best
-        stay = self._stay_away(J, J_stay, cmd, target, floor)
+        J_d = None
+        if self.cfg.away_rule == "braking":  # the free energy when a command would act
+            J_d = _quad(P_t, xi_d - _blend(target, Pwd[:d.n_pipes]))
+        stay = self._stay_away(J_stay, J_d, cmd, target)
         want_t = ca.if_else(small, target,
                             ca.if_else(ca.logic_and(gain > self.cfg.band * J_stay, gain > floor),
                                        best, stay))
         return ca.if_else(healthy, want_t, target), J_stay
 
-    def _stay_away(self, J, J_stay, cmd, target, floor):
+    def _stay_away(self, J_stay, J_d, cmd, target):
         """The configuration kept when no move gains: the command, but away from the target only
-        while it is predicted to leave less free energy than the target by more than
-        `away_significance` times the significance floor (the test a move away had to pass).
-        Without it (away_significance < 0) a configuration away from the target was kept until
-        its free energy was small or a move gained `band` and the floor: at small excitation
-        (Fig. 10(b)'s 0.05 mm) the floor is of the size of every J, and the law stayed on the
-        wrong pipe for the whole run."""
-        kappa = self.cfg.away_significance
-        if kappa < 0:
+        while it still removes free energy, J a horizon after a command would act below J when
+        it would act (J_d; `away_rule` "braking"). Without it ("until_small") a configuration
+        away from the target was kept until its free energy was small or a move gained `band`
+        and the floor: at small excitation (Fig. 10(b)'s 0.05 mm) the floor is of the size of
+        every J, and the law stayed on the wrong pipe for the rest of the run."""
+        if J_d is None:
             return cmd
-        J_t = _sel(target, J[:self.d.n_pipes])
-        keep = ca.logic_or(cmd == target, J_t - J_stay > kappa * floor)
-        return ca.if_else(keep, cmd, target)
+        return ca.if_else(ca.logic_or(cmd == target, J_stay < J_d), cmd, target)
 
     def _gate(self, g, want, target, valid, ready, healthy, applied=-1.0):
         """(the command, [cmd, prev, since, tokens] next, the configuration acting over the next
