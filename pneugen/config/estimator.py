@@ -86,10 +86,14 @@ class EstimatorConfig:
                                          "law dp = R_l Q + R_q Q|Q|; tabulated, with the "
                                          "propagated gain only); 'small_signal', its laminar "
                                          "limit 1 / R_l. Laminar pipes: Eq. (2) either way")
-    observer_describing_time: float = param("s", in_range(0.01, 10.0), default=0.3,
+    observer_describing_time: float = param("s", in_range(0.01, 10.0), default=0.03,
                                             doc="observer: time constant of the low-pass of "
                                                 "|p_s - p_r| the describing function is "
-                                                "evaluated at")
+                                                "evaluated at (short: after a move the "
+                                                "amplitude changes tenfold, and a slow estimate "
+                                                "puts the old line's model into y_hat; 0.3 s "
+                                                "cost Fig. 10(a) a wrong estimate on the "
+                                                "calibrated plant)")
     observer_gain: str = param("", one_of(*GAINS), default="propagated",
                                doc="observer: 'propagated': the covariance is propagated every "
                                    "sample (28 numbers of state); 'steady': the steady-state "
