@@ -75,9 +75,10 @@ class ControllerConfig:
                                 "dp = R_l Q + R_q Q|Q| at the estimated amplitude of p_s - p_r "
                                 "(tabulated; with the propagated gain only); 'small_signal', "
                                 "1 / R_l. Laminar pipes: Eq. (2) either way")
-    describing_time: float = param("s", in_range(0.01, 10.0), default=0.3,
+    describing_time: float = param("s", in_range(0.01, 10.0), default=0.03,
                                    doc="transient law: time constant of the low-pass of "
-                                       "|p_s - p_r| the describing function is evaluated at")
+                                       "|p_s - p_r| the describing function is evaluated at "
+                                       "(short, as the observer's: docs/laws.md)")
     observer_gain: str = param("", one_of("steady", "propagated"), default="propagated",
                                doc="transient law, its own observer of (xi, w): 'steady': the "
                                    "steady-state Kalman gain of the configuration acting at the "
