@@ -92,9 +92,11 @@ class LineSchedule:
     pressure) at the estimated amplitude dp_hat of p_s - p_r, and Ad, Qd follow it.
 
     dp_hat = (pi / 2) times the low-pass (time constant `observer_describing_time`) of
-    |p_s - p_r| of the updated state (the mean of |sin| is 2 / pi); the matrices are tabulated
-    per configuration on a grid uniform in u = (dp_hat / dp_max)^(1/4) (C_eq changes fastest at
-    small dp_hat; two square roots on the target) and interpolated linearly, configuration c's
+    |p_s - p_r| of the updated state (over several periods the tone's amplitude, the mean of
+    |sin| being 2 / pi; with the short default, within the cycle: `control.schedule`); the
+    matrices are tabulated per configuration on a grid uniform in u = (dp_hat / dp_max)^(1/4)
+    (C_eq changes fastest at small dp_hat; two square roots on the target) and interpolated
+    linearly, configuration c's
     segment after c - 1's on one axis x = u + c (1 + h) (one table, as the law's gain table).
     A configuration without a nonlinear line (all shut, a laminar pipe) has constant rows."""
 

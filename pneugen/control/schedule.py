@@ -4,7 +4,13 @@ the estimated amplitude of p_s - p_r (`model.describing`), and every matrix that
 is tabulated per configuration on one grid and interpolated.
 
 - the amplitude: dp_hat = (pi / 2) times the low-pass of |p_s - p_r| of the observer's
-  updated state (the mean of |sin| is 2 / pi), `low_pass`;
+  updated state, `low_pass`. With a time constant of several periods that is the tone's
+  amplitude (the mean of |sin| is 2 / pi) and C_eq the describing function proper; with the
+  default 0.03 s (shorter than the 0.2-1 s periods of the rig's tones) dp_hat follows
+  (pi / 2) |p_s - p_r| within the cycle, and C_eq is a quasi-instantaneous equivalent of the
+  line law. The short one is the default because the amplitude changes about tenfold at a
+  move, and a slow estimate put the old line's model into y_hat for a second (docs/laws.md,
+  "The observer's amplitude time constant");
 - the grid: uniform in u = (dp_hat / dp_max)^(1/4) on [0, 1] (C_eq changes fastest at small
   dp_hat; two square roots on the target), dp_max the static absolute pressure, `coordinate`;
 - the table: one linear `casadi.interpolant` over one axis on which configuration c's segment
