@@ -196,7 +196,7 @@ def _estimate_board(args, rig, cfg) -> int:
     from .sim.loop import controller_reference
     from .signal_io import write_columns
 
-    cols = read_columns(args.input, len(rig.pipes), BOARD_COLUMNS)
+    cols = read_columns(args.input, rig, BOARD_COLUMNS)
     t, masks = cols["t"], cols["valves"]
     fs = 1.0 / float(np.median(np.diff(t)))
     if abs(fs / cfg.sample_rate - 1.0) > 1e-6:
@@ -600,7 +600,7 @@ def cmd_calibrate(args) -> int:
     keys = None if args.fit is None else [k.strip() for k in args.fit.split(",")]
     if keys is not None:
         check_keys(rig, keys)
-    rec = read_recording(args.recording, len(rig.pipes))
+    rec = read_recording(args.recording, rig)
     fit = calibrate(rig, rec, keys)
     src = Path(rig.source).read_text(encoding="utf-8")
     write_text(Path(args.out), fitted_model_text(src, fit.values))
@@ -608,7 +608,11 @@ def cmd_calibrate(args) -> int:
         print(json.dumps(fit.to_json(), indent=2))
     else:
         for k, v in fit.values.items():
-            print(f"{k:20s} {v:.5g} +- {fit.stderr[k]:.2g}   (start {fit.start[k]:.5g})")
+            se = fit.stderr[k]
+            err = f"+- {se:.2g}" if math.isfinite(se) else "(not identified by the record)"
+            print(f"{k:20s} {v:.5g} {err}   (start {fit.start[k]:.5g})")
+        for k, why in fit.skipped.items():
+            print(f"{k:20s} not fitted: {why}")
         print(f"residual rms: x {fit.residual_rms['x']:.3g} m, p_s {fit.residual_rms['p_s']:.3g} Pa;"
               f" {fit.iterations} iterations, {fit.seconds:.1f} s -> {args.out}")
         if not fit.converged:
@@ -622,7 +626,7 @@ def cmd_replay(args) -> int:
     from .calibration.replay import replay
 
     rig = _load(args)
-    rec = read_recording(args.recording, len(rig.pipes))
+    rec = read_recording(args.recording, rig)
     if args.plot:
         check_output(args.plot, "--plot", args.recording, args.model)
     r = replay(rig, rec)

@@ -88,6 +88,24 @@ CSVS = [
     ("clean tone", "t,y\n" + "".join(f"{k / 1e3},{0.003 * __import__('math').sin(k / 100):.6g}\n"
                                      for k in range(2000))),
 ]
+PHYSICAL = ROOT / "models" / "nieto2011_physical.toml"
+
+
+def recording(dt=1e-3, n=1500, y=1e-3, x=5e-4, p=1e3, p0=2.5e5, valves="1") -> str:
+    """A t,y,x,p_s,valves recording (tones about the physical model's static pressure)."""
+    m = __import__("math")
+    return "t,y,x,p_s,valves\n" + "".join(
+        f"{k * dt!r},{y * m.sin(k / 50):.6g},{x * m.sin(k / 50):.6g},{p0 + p * m.sin(k / 50):.6g},"
+        f"{valves if k < n // 2 else 2}\n" for k in range(n))
+
+
+RECORDINGS = [
+    ("x beyond the LVDT", recording(x=1.0)), ("y 1e300", recording(y=1e300)),
+    ("p_s below vacuum", recording(p0=-5e5)), ("p_s beyond the sensor", recording(p0=1e8)),
+    ("1 s samples", recording(dt=1.0, n=40)), ("1 ns samples", recording(dt=1e-9)),
+    ("x constant", recording(x=0.0)), ("valves 1.5", recording(valves="1.5")),
+    ("spreadsheet BOM (must replay)", "\ufeff" + recording()),
+]
 
 
 def cases(tmp: Path) -> list[tuple[str, str, list[str], str]]:
@@ -124,6 +142,17 @@ def cases(tmp: Path) -> list[tuple[str, str, list[str], str]]:
         want = "accept" if label == "clean tone" else "refuse"
         out.append(("signal files", label, ["estimate", "--kind", "harmonic", "--input", sig,
                                             "--output", tmp / f"o{i}.csv"], want))
+    for i, (label, text) in enumerate(RECORDINGS):
+        want = "accept" if "must" in label else "refuse"
+        out.append(("recordings", label, ["replay", "--model", PHYSICAL, "--recording",
+                                          write(f"r{i}.csv", text), "--json"], want))
+    out.append(("recordings", "--fit a pipe never opened",
+                ["calibrate", "--model", PHYSICAL, "--recording",
+                 write("rn.csv", recording().replace(",2\n", ",1\n")), "--out", tmp / "m2.toml",
+                 "--fit", "wide.valve_C"], "refuse"))
+    out.append(("recordings", "another load (p_s 0 gauge)",
+                ["calibrate", "--model", PHYSICAL, "--recording", write("rl.csv", recording(p0=0.0)),
+                 "--out", tmp / "m3.toml"], "refuse"))
     sig = write("keep.csv", CSVS[-1][1])
     out.append(("nothing destroyed", "estimate --output = --input",
                 ["estimate", "--kind", "harmonic", "--input", sig, "--output", sig], "refuse"))

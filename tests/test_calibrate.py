@@ -64,7 +64,7 @@ def test_recording_round_trip_and_replay_of_the_truth_is_exact(tmp_path):
     y = 1e-3 * np.sin(2 * np.pi * 3 * t) * np.clip(t, 0, 1)
     mask = np.where(t < 0.7, 1, 2)
     rec = synthesize(rig, t, y, np.gradient(y, 1e-3), mask)
-    back = read_recording(write_recording(tmp_path / "r.csv", rec), 2)
+    back = read_recording(write_recording(tmp_path / "r.csv", rec), rig)
     r = replay(rig, back)
     assert r.rms_error_x < 1e-3 * r.rms_x and r.rms_error_p_s < 1e-3 * r.rms_p_s
 

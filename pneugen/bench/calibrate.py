@@ -65,7 +65,7 @@ def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = Fa
     for name, seed in (("fit", 1), ("replay", 2)):
         path = out / f"recording_{name}.csv"
         if reuse and path.exists():
-            recs[name] = read_recording(path, len(truth.pipes))
+            recs[name] = read_recording(path, truth)
             continue
         t, y, yd, m = excitation(seed)
         recs[name] = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed,

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -76,6 +76,21 @@ def default_keys(rig: Rig) -> list[str]:
     return keys + ["damping"]
 
 
+def unexcited(rig: Rig, keys: list[str], valves: np.ndarray) -> dict:
+    """{key: why} for the pipe keys among `keys` whose pipe the recording never opens (its bit
+    of the valves mask is never set): nothing in the record depends on them."""
+    opened = int(np.bitwise_or.reduce(np.asarray(valves, int))) if len(valves) else 0
+    out = {}
+    for k in keys:
+        name = k.split(".", 1)[0] if "." in k else None
+        if name is None:
+            continue
+        j = [p.name for p in rig.pipes].index(name)
+        if not opened >> j & 1:
+            out[k] = f"the recording never opens pipe {name} (valves bit {j})"
+    return out
+
+
 def current_value(rig: Rig, key: str) -> float:
     a = rig.file.air_spring
     if key in ("damping", "friction"):
@@ -112,10 +127,15 @@ class FitResult:
     windows: int
     cpu_seconds: float = 0.0  # process CPU time (all threads): the fit's cost on a loaded machine
     converged: bool = True  # IPOPT's convergence test passed (else: max_iter reached)
+    skipped: dict = field(default_factory=dict)  # default keys the record cannot fit: why
 
     def to_json(self) -> dict:
-        return {"parameters": self.values, "start": self.start, "standard_errors": self.stderr,
-                "correlation": self.correlation.tolist(), "residual_rms": self.residual_rms,
+        se = {k: (v if math.isfinite(v) else None) for k, v in self.stderr.items()}
+        return {"parameters": self.values, "start": self.start, "standard_errors": se,
+                "not_fitted": self.skipped,
+                "correlation": [[(float(c) if math.isfinite(c) else None) for c in row]
+                                for row in np.asarray(self.correlation)],
+                "residual_rms": self.residual_rms,
                 "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
                 "iterations": self.iterations, "windows": self.windows,
                 "converged": self.converged}
@@ -416,8 +436,18 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
               max_iter: int = 40) -> FitResult:
     """Fit `keys` (default `default_keys`) of `rig` to the recording (module doc)."""
     t0, c0 = time.perf_counter(), time.process_time()
+    given = keys is not None
     keys = list(keys or default_keys(rig))
     check_keys(rig, keys)
+    skipped = unexcited(rig, keys, rec.valves)
+    if skipped and given:
+        k = next(iter(skipped))
+        raise PneugenError(f"--fit: {k}: {skipped[k]}: nothing in it depends on the key")
+    keys = [k for k in keys if k not in skipped]
+    _check_static(rig, rec)
+    if not keys:
+        raise PneugenError("the recording opens no pipe and no key is left to fit (record "
+                           "switches of every pipe: README, \"Recording the rig\")")
     start = {k: current_value(rig, k) for k in keys}
     pkeys = [k for k in keys if k != DELAY_KEY]  # log-scaled plant parameters
     delay = (rig.file.valves.delay, DELAY_KEY in keys)
@@ -435,6 +465,10 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     lb, ub = _bounds(nz, len(pkeys), delay)
     lb[pr.held()] = ub[pr.held()] = z0[pr.held()]
     z = np.array(S(x0=z0, lbg=0, ubg=0, lbx=lb, ubx=ub)["x"]).ravel()
+    if not np.all(np.isfinite(z)) or S.stats()["return_status"] == "Invalid_Number_Detected":
+        raise PneugenError(f"the fit met a non-finite value of the model along the recording "
+                           f"(IPOPT: {S.stats()['return_status']}): fewer keys, or start values "
+                           f"nearer the rig in the model file")
     par = z[nz:]
     d = delay[0] + DELAY_SCALE * par[-1] if delay[1] else delay[0]
     fitted = dict(zip(pkeys, theta0 * np.exp(par[:len(pkeys)])), **({DELAY_KEY: d} if delay[1] else {}))
@@ -450,7 +484,21 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
                      {k: float(se[k]) for k in keys}, corr[np.ix_(perm, perm)], res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
                      len(pr.node_samples) - len(pr.starts), time.process_time() - c0,
-                     bool(S.stats()["success"]))
+                     bool(S.stats()["success"]), skipped)
+
+
+STATIC_TOLERANCE = 0.5  # relative: the recording's mean p_s against the model's static pressure
+
+
+def _check_static(rig: Rig, rec: Recording) -> None:
+    """The recording is of this rig at this load: its mean spring pressure is the model's
+    static gauge pressure (M g / A_s(z0)) within STATIC_TOLERANCE (the fit starts from the
+    model's rig; at another load its plant has no state near the record and meets NaN)."""
+    p_g, p_m = rig.static_gauge_pressure, float(np.mean(rec.p_s))
+    if abs(p_m - p_g) > STATIC_TOLERANCE * p_g:
+        raise PneugenError(f"the recording's mean p_s is {p_m:.4g} Pa gauge, the model's static "
+                           f"pressure {p_g:.4g} Pa (sprung_mass g / effective_area): not within "
+                           f"{100 * STATIC_TOLERANCE:g} %, a recording of another rig or load")
 
 
 def _standard_errors(Phi: ca.Function, pr: _Problem, X: np.ndarray, par: np.ndarray,
@@ -477,8 +525,15 @@ def _standard_errors(Phi: ca.Function, pr: _Problem, X: np.ndarray, par: np.ndar
     Jr[:, [nx * w + s for w in range(nwin) for s in range(4, nx)]] = 0.0  # held (_Problem.held)
     res = np.concatenate([(X[0] - pr.xm) / pr.sx, (X[2] - pr.pm) / pr.sp])
     s2 = float(res @ res) / max(len(res) - Jr.shape[1], 1)
-    cov = s2 * np.linalg.pinv(Jr.T @ Jr)[nx * nwin:, nx * nwin:]
+    try:
+        cov = s2 * np.linalg.pinv(Jr.T @ Jr)[nx * nwin:, nx * nwin:]
+    except np.linalg.LinAlgError:  # a Jacobian with non-finite entries: nothing is identified
+        cov = np.full((npar, npar), np.inf)
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    # a parameter no residual depends on has no standard error (pinv's 0 would claim an
+    # exact value): infinite, reported as not identified
+    col = np.linalg.norm(Jr[:, nx * nwin:], axis=0)
+    sd = np.where(col > 1e-12 * max(float(col.max()), 1e-300), sd, np.inf)
     inv = np.where(sd > 0, 1.0 / np.where(sd > 0, sd, 1.0), 0.0)
     return sd, cov * np.outer(inv, inv)
 

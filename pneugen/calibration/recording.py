@@ -2,7 +2,13 @@
 
 Columns (SI): t (s, uniform), y (base displacement, m), x (sprung mass from its static position,
 m), p_s (air-spring gauge pressure, Pa), valves (integer bitmask of the OPEN pipes, bit 0 = the
-model file's first pipe). A bad file is one line (SignalError, exit 2).
+model file's first pipe). A bad file is one line (SignalError, exit 2). What a rig can have
+recorded, checked on every value: a sample interval of DT_MIN-DT_MAX s (100 Hz-100 kHz: the
+replay and the fit take one plant step per sample); |x| within the LVDT's full scale (`[sensors]
+lvdt_range`); |y| within Y_MAX; p_s above vacuum (-`[rig] atmospheric_pressure`) and at most
+the pressure sensor's full scale (`[sensors] pressure_range`). A recording to fit or replay
+must also move the rig: x and p_s not constant (their rms about the mean is what the errors
+are relative to).
 
 The valves column is what the board commanded at each sample; the valves act `[valves] delay`
 later (the same delay the loop's plant applies to a command). The plant's openings are the
@@ -26,6 +32,8 @@ from ..util import read_input, write_text
 COLUMNS = ("t", "y", "x", "p_s", "valves")
 BOARD_COLUMNS = ("t", "x", "p_s", "valves")  # what the board measures (no base motion y)
 MAX_RECORDING_BYTES = 256 * 2**20
+DT_MIN, DT_MAX = 1e-5, 1e-2  # s: the sample intervals a recording may have
+Y_MAX = 1.0  # m: the largest base displacement a recording may have
 
 
 @dataclass(frozen=True)
@@ -64,17 +72,23 @@ def delayed_openings(rig: Rig, valves: np.ndarray, dt: float, delay: float) -> n
     return np.column_stack([np.interp(k, np.arange(len(w)), w[:, j]) for j in range(w.shape[1])])
 
 
-def read_recording(path: str | Path, n_pipes: int) -> Recording:
-    cols = read_columns(path, n_pipes, COLUMNS)
+def read_recording(path: str | Path, rig: Rig) -> Recording:
+    """A recording to fit or replay on `rig` (module doc: its checks)."""
+    cols = read_columns(path, rig, COLUMNS)
+    for c in ("x", "p_s"):
+        if np.ptp(cols[c]) == 0.0:
+            raise SignalError(f"{path}: column {c} is constant ({cols[c][0]:g}): a recording to "
+                              f"fit or replay must move the rig (README, \"Recording the rig\")")
     return Recording(cols["t"], cols["y"], cols["x"], cols["p_s"], cols["valves"])
 
 
-def read_columns(path: str | Path, n_pipes: int, columns=COLUMNS) -> dict:
-    """{column: array} of a recording with (at least) `columns` (t uniform, valves an integer
-    bitmask of the n_pipes pipes); a bad file is one line (SignalError)."""
+def read_columns(path: str | Path, rig: Rig, columns=COLUMNS) -> dict:
+    """{column: array} of a recording of `rig` with (at least) `columns` (t uniform, valves an
+    integer bitmask of its pipes, every value in its range: module doc); a bad file is one line
+    (SignalError). A UTF-8 byte-order mark (a spreadsheet's export) is skipped."""
     raw = read_input(path, MAX_RECORDING_BYTES, "recording", SignalError)
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise SignalError(f"{path}: not a UTF-8 text file") from None
     header = text.split("\n", 1)[0].strip().split(",")
@@ -92,7 +106,28 @@ def read_columns(path: str | Path, n_pipes: int, columns=COLUMNS) -> dict:
     bad = [c for c in columns if not np.all(np.isfinite(cols[c]))]
     if bad:
         raise SignalError(f"{path}: column {bad[0]} has a NaN or infinite value")
-    return _checked(path, cols, n_pipes)
+    _in_range(path, cols, rig)
+    return _checked(path, cols, len(rig.pipes))
+
+
+def _in_range(path, cols: dict, rig: Rig) -> None:
+    """Every value a rig can have recorded (module doc), else one line naming the first."""
+    f = rig.file
+    lim = {"y": (-Y_MAX, Y_MAX, "the base displacement's +-%g m" % Y_MAX),
+           "x": (-f.sensors.lvdt_range, f.sensors.lvdt_range,
+                 "the LVDT's full scale +-%g m ([sensors] lvdt_range)" % f.sensors.lvdt_range),
+           "p_s": (-f.rig.atmospheric_pressure, f.sensors.pressure_range,
+                   "vacuum to the pressure sensor's full scale, %g to %g Pa gauge"
+                   % (-f.rig.atmospheric_pressure, f.sensors.pressure_range))}
+    for c, (lo, hi, what) in lim.items():
+        if c not in cols:
+            continue
+        v = cols[c]
+        bad = (v < lo) | (v > hi) if c != "p_s" else (v <= lo) | (v > hi)
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise SignalError(f"{path}: line {k + 2}: {c} = {v[k]:g} at t = {cols['t'][k]:g} s: "
+                              f"outside {what}")
 
 
 def _checked(path, cols: dict, n_pipes: int) -> dict:
@@ -100,6 +135,9 @@ def _checked(path, cols: dict, n_pipes: int) -> dict:
     dt = np.diff(t)
     if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * max(dt.mean(), 1e-12) + 1e-9:
         raise SignalError(f"{path}: column t must be uniformly sampled and increasing")
+    if not DT_MIN <= dt.mean() <= DT_MAX:
+        raise SignalError(f"{path}: sample interval {dt.mean():g} s: must be {DT_MIN:g} to "
+                          f"{DT_MAX:g} s (100 Hz to 100 kHz)")
     if np.any(mask != np.round(mask)) or mask.min() < 0 or mask.max() >= 2**n_pipes:
         k = int(np.argmax((mask != np.round(mask)) | (mask < 0) | (mask >= 2**n_pipes)))
         raise SignalError(f"{path}: line {k + 2}: valves = {mask[k]:g} at t = {t[k]:g} s: must "
