@@ -17,7 +17,7 @@ import warnings
 from pathlib import Path
 
 from .errors import PneugenError, SignalError
-from .util import check_output
+from .util import check_folder, check_output
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -274,6 +274,8 @@ def cmd_simulate(args) -> int:
 
     rig = _load(args)
     sc = load_scenario(args.scenario)
+    if args.out:
+        check_folder(args.out)
     damping = args.damping
     if args.damping_ratio is not None:
         damping = damping_for_ratio(rig, args.damping_ratio)
@@ -310,7 +312,7 @@ def cmd_simulate(args) -> int:
 def cmd_bench_estimators(args) -> int:
     from .bench.estimators import run
 
-    res = run(Path(args.out), runs=args.runs, seed=args.seed, quick=args.quick)
+    res = run(check_folder(args.out), runs=args.runs, seed=args.seed, quick=args.quick)
     print(f"wrote {Path(args.out) / 'estimators.md'}")
     failed = [k for k, v in res.get("targets", {}).items() if not v.get("pass")]
     for k in failed:
@@ -321,7 +323,7 @@ def cmd_bench_estimators(args) -> int:
 def cmd_bench_codegen(args) -> int:
     from .bench.codegen import run
 
-    res = run(_load(args), Path(args.out))
+    res = run(_load(args), check_folder(args.out))
     if args.json:
         print(json.dumps({k: v for k, v in res.items() if k != "text"}, indent=1, default=str))
     else:
@@ -333,7 +335,7 @@ def cmd_bench_codegen(args) -> int:
 def cmd_bench_laws(args) -> int:
     from .bench.laws import run
 
-    res = run(_load(args), Path(args.out), sweep=not args.no_sweep)
+    res = run(_load(args), check_folder(args.out), sweep=not args.no_sweep)
     print(res["text"])
     print(f"wrote {Path(args.out) / 'laws.md'}")
     return 0
@@ -345,7 +347,7 @@ def cmd_bench_physical(args) -> int:
 
     physical = load_rig(args.model or ROOT / "models" / "nieto2011_physical.toml")
     laminar = load_rig(args.laminar or ROOT / "models" / "nieto2011.toml")
-    res = run(physical, laminar, Path(args.out), cycles=args.cycles, periods=args.periods)
+    res = run(physical, laminar, check_folder(args.out), cycles=args.cycles, periods=args.periods)
     if args.json:
         print(json.dumps({k: v for k, v in res.items() if k != "text"}, indent=1, default=str))
     else:
@@ -373,7 +375,7 @@ def cmd_bench_longrun(args) -> int:
                            f"({rig.estimator.kind}); the SIL library is built from generated/")
     if not (args.hours > 0):
         raise PneugenError(f"bench longrun: --hours = {args.hours}: must be > 0")
-    res = run(rig, hours=args.hours, seed=args.seed, out=Path(args.out),
+    res = run(rig, hours=args.hours, seed=args.seed, out=check_folder(args.out),
               progress=None if args.json else
               (lambda r: print(f"  period {r['period']}: probe float/double "
                                f"{r['probe_float_double_rel_p99']:.2e}, non-finite {r['nonfinite']}",
@@ -470,7 +472,7 @@ def cmd_report(args) -> int:
     from .report.report import build
 
     rig = _load(args)
-    out = Path(args.out)
+    out = check_folder(args.out)
     res = build(rig, out, bench=args.bench)
     print(f"report: {out / 'report.md'} and {out / 'report.html'} ({res['seconds']:.0f} s)")
     for c in res["claims"]:

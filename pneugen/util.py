@@ -82,6 +82,15 @@ def check_output(path: str | Path, what: str, *inputs: str | Path | None) -> Pat
     return p
 
 
+def check_folder(path: str | Path, what: str = "--out") -> Path:
+    """An output folder: refused in one line (PneugenError, exit 2) before any work when the
+    path exists and is no folder (a file, a device), instead of after the work, at writing."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise PneugenError(f"{what} {p} exists and is not a folder")
+    return p
+
+
 def write_json(path: Path, obj, indent: int = 2, **kw) -> Path:
     return atomic_write(path, lambda fh: fh.write(json.dumps(obj, indent=indent, **kw) + "\n"),
                         text=True)

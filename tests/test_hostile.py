@@ -177,3 +177,15 @@ def test_an_image_changed_after_its_build_is_refused(tmp_path, rig_elf):
     elf.write_bytes(bytes(data))
     with pytest.raises(ImageError, match="changed since"):
         check_digest(elf)
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--scenario", "models/scenarios/fig10a.toml", "--modes", "passive:narrow"],
+    ["bench", "laws"], ["bench", "codegen"], ["report"]])
+def test_an_output_folder_that_is_a_file_is_refused_before_any_work(tmp_path, argv):
+    """Refused in one line at once (no progress line, no run), the file left as it was."""
+    f = tmp_path / "notes.txt"
+    f.write_text("mine\n")
+    cp = run_cli(*argv, "--out", str(f), timeout=60)
+    assert_one_line_error(cp, "exists and is not a folder", code=2)
+    assert cp.stderr.count("\n") <= 1 and f.read_text() == "mine\n"
