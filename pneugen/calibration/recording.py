@@ -117,7 +117,7 @@ def _in_range(path, cols: dict, rig: Rig) -> None:
            "x": (-f.sensors.lvdt_range, f.sensors.lvdt_range,
                  "the LVDT's full scale +-%g m ([sensors] lvdt_range)" % f.sensors.lvdt_range),
            "p_s": (-f.rig.atmospheric_pressure, f.sensors.pressure_range,
-                   "vacuum to the pressure sensor's full scale, %g to %g Pa gauge"
+                   "%g (vacuum) to %g Pa gauge (the pressure sensor's full scale)"
                    % (-f.rig.atmospheric_pressure, f.sensors.pressure_range))}
     for c, (lo, hi, what) in lim.items():
         if c not in cols:
