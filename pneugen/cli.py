@@ -577,8 +577,9 @@ def _parser_calibrate(sub) -> None:
     p.add_argument("--out", required=True, metavar="M2.toml", help="the fitted model file")
     p.add_argument("--fit", default=None, metavar="K1,K2",
                    help="keys to fit (default: each valve's valve_C, a bare pipe's length, "
-                        "a laminar pipe's restriction; damping; also e.g. valve_delay, "
-                        "friction, polytropic_exponent, <pipe>.length)")
+                        "a laminar pipe's restriction; damping, friction, "
+                        "polytropic_exponent, valve_delay; also e.g. <pipe>.length, "
+                        "<pipe>.diameter)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=cmd_calibrate)
 

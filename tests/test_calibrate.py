@@ -84,10 +84,11 @@ def test_calibration_recovers_a_rig_it_does_not_know(tmp_path):
 
 def test_fit_keys_follow_each_pipes_law(model_text):
     rig = load_rig(PHYS)
-    assert C.default_keys(rig) == ["narrow.valve_C", "wide.valve_C", "damping"]
+    rest = ["damping", "friction", "polytropic_exponent", C.DELAY_KEY]
+    assert C.default_keys(rig) == ["narrow.valve_C", "wide.valve_C", *rest]
     assert "narrow.length" in C.fit_keys(rig) and "narrow.restriction" not in C.fit_keys(rig)
     lam = parse_rig(model_text)
-    assert C.default_keys(lam) == ["narrow.restriction", "wide.restriction", "damping"]
+    assert C.default_keys(lam) == ["narrow.restriction", "wide.restriction", *rest]
     assert "wide.valve_C" not in C.fit_keys(lam)
 
 
@@ -154,6 +155,41 @@ def test_calibration_fits_the_delay_with_the_connection(tmp_path):
     t, y, yd, m = excitation(1, T=20.0, n_switch=6)
     rec = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
     rig = load_rig(PHYS)
-    fit = C.calibrate(rig, rec, C.default_keys(rig) + [C.DELAY_KEY])
+    fit = C.calibrate(rig, rec, C.default_keys(rig))
     assert fit.converged and abs(fit.values[C.DELAY_KEY] - 0.018) < 0.002
     assert abs(fit.values["damping"] - TRUTH["damping"]) < 0.1 * TRUTH["damping"]
+
+
+def test_a_fitted_value_stays_in_its_keys_documented_range():
+    """eta's bounds are the key's range (`key_bounds`, from the model file's rules): n in
+    [1, 1.67] from a start at 1 (a fit once wrote n = 0.978, a file the loader refuses)."""
+    lo, hi = C._eta_bounds(["polytropic_exponent", "narrow.valve_C", "damping"],
+                           np.array([1.0, 2.5e-9, 50.0]))
+    assert lo[0] == 0.0 and hi[0] == pytest.approx(np.log(1.67))
+    a, b = C.key_bounds("narrow.valve_C")
+    assert (a, b) == (1e-12, 1e-5) and hi[1] == pytest.approx(min(C.ETA_MAX, np.log(b / 2.5e-9)))
+    assert lo[2] == -C.ETA_MAX and C.key_bounds("damping")[0] == 0.0
+
+
+@pytest.mark.slow
+def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
+    """A rig off the model file in its valves, lines and damping (the benchmark's truth) and
+    also in n (1.3 against 1.0), Coulomb friction (5 N against 0) and the valve delay (15 against
+    10 ms): the default keys replay another recording within 10 % (x) and 15 % (p_s); the
+    valves and the damping alone (the default before) do not come near (docs/model.md, "What the
+    default fit covers")."""
+    text = PHYS.read_text()
+    truth = parse_rig(C.fitted_model_text(text, {**TRUTH, "polytropic_exponent": 1.3,
+                                                 "friction": 5.0, C.DELAY_KEY: 0.015}))
+    recs = []
+    for seed in (1, 2):
+        t, y, yd, m = excitation(seed, T=30.0, n_switch=6)
+        recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed))
+    rig = load_rig(PHYS)
+    errs = {}
+    for name, keys in (("default", None), ("before", ["narrow.valve_C", "wide.valve_C", "damping"])):
+        fit = C.calibrate(rig, recs[0], keys)
+        r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
+        errs[name] = (r.rms_error_x / r.rms_x, r.rms_error_p_s / r.rms_p_s)
+    assert errs["default"][0] <= 0.10 and errs["default"][1] <= 0.15, errs
+    assert errs["before"][0] > 0.3, errs

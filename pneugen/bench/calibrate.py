@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calibration.fit import calibrate, fitted_model_text
+from ..calibration.fit import calibrate, current_value, fitted_model_text
 from ..calibration.recording import read_recording, synthesize, write_recording
 from ..calibration.replay import replay
 from ..model.rigfile import DEFAULT_MODEL, load_rig, parse_rig
@@ -78,7 +78,8 @@ def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = Fa
     rep = {"fitted": replay(load_rig(fitted), recs["replay"]).to_json(),
            "start (model file)": replay(load_rig(start), recs["replay"]).to_json(),
            "laminar (paper)": replay(load_rig(DEFAULT_MODEL), recs["replay"]).to_json()}
-    report = {"truth": TRUTH, "fit": fit.to_json(), "replay": rep}
+    report = {"truth": {**{k: current_value(truth, k) for k in fit.values}, **TRUTH},
+              "fit": fit.to_json(), "replay": rep}
     write_text(out / "calibrate.json", json.dumps(report, indent=2) + "\n")
     return report
 
@@ -95,8 +96,9 @@ def main(argv=None) -> int:
     f = r["fit"]
     print(f"fit: {f['seconds']:.1f} s, {f['iterations']} iterations, {f['windows']} windows")
     for k, v in f["parameters"].items():
-        print(f"  {k:16s} {v:.4g} +- {f['standard_errors'][k]:.2g}  (truth {r['truth'][k]:.4g}, "
-              f"start {f['start'][k]:.4g})")
+        se = f["standard_errors"][k]
+        print(f"  {k:20s} {v:.4g} " + (f"+- {se:.2g}" if se is not None else "(not identified)")
+              + f"  (truth {r['truth'][k]:.4g}, start {f['start'][k]:.4g})")
     for name, d in r["replay"].items():
         print(f"replay {name:20s} x: {100 * d['relative_error_x']:.1f} % of rms, p_s: "
               f"{100 * d['relative_error_p_s']:.1f} % of rms")

@@ -11,7 +11,8 @@ Phi: RK4 over one shooting interval (10 ms = 5 steps of 2 ms on the 1 kHz sample
 with an inertive pipe (its tube's node, ~1e4 1/s) the L-stable, linearly implicit ROS2 instead,
 one step per sample (`ros2_step`), the pipe's (mdot, p_m) at each window's first node held at
 their settled start (`_Problem.held`, `_settled_nodes`),
-theta_i = theta0_i exp(eta_i) (positive, scaled, |eta_i| <= ETA_MAX; the weak prior keeps a
+theta_i = theta0_i exp(eta_i) (positive, scaled, |eta_i| <= ETA_MAX and theta_i within the key's
+documented range, `key_bounds`, so that the file written loads; the weak prior keeps a
 parameter the record does not excite at its start). The recording is fitted on windows (WINDOW s each, one at each valve switch,
 spread over the record, their initial states free), which keeps the fit to a minute. Standard
 errors: s^2 (J^T J)^-1 of the condensed residual Jacobian J = d r / d(window states, eta), s^2 =
@@ -36,6 +37,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..config.rig import AirSpringTable, PipeTable, RigTable
+from ..config.schema import field_bounds
 from ..errors import PneugenError
 from ..model.plant import inertive_pipes, physical_plant_expressions
 from ..model.rigfile import Rig
@@ -67,13 +70,17 @@ def fit_keys(rig: Rig) -> list[str]:
 
 
 def default_keys(rig: Rig) -> list[str]:
-    """The physical connection model: each valve's sonic conductance (a laminar pipe: its C_r),
-    and the bellows damping. The lines' lengths are kept: with the valves they are ~0.99
-    correlated on a switching record (fit them with --fit when a blow-down test separates them)."""
+    """The physical connection model: each valve's sonic conductance (a laminar pipe: its C_r);
+    the bellows' viscous damping and Coulomb friction; the polytropic index and the valve delay.
+    The lines' lengths are kept: with the valves they are ~0.99 correlated on a switching record
+    (fit them with --fit when a blow-down test separates them). Why n, the friction and the
+    delay too (docs/model.md, "What the default fit covers"): a rig whose n is 1.3 against the
+    file's 1.0 replayed at 107 % error after a fit of the valves and the damping alone, one
+    with 5 N of friction at 31 %; with them, every variant tried within 6 %."""
     keys = [f"{p.name}.restriction" if p.connection is None else
             f"{p.name}.valve_C" if "valve" in p.connection.law else f"{p.name}.length"
             for p in rig.pipes]
-    return keys + ["damping"]
+    return keys + ["damping", "friction", "polytropic_exponent", DELAY_KEY]
 
 
 def unexcited(rig: Rig, keys: list[str], valves: np.ndarray) -> dict:
@@ -89,6 +96,28 @@ def unexcited(rig: Rig, keys: list[str], valves: np.ndarray) -> dict:
         if not opened >> j & 1:
             out[k] = f"the recording never opens pipe {name} (valves bit {j})"
     return out
+
+
+def key_bounds(key: str) -> tuple[float, float]:
+    """The documented range of a plant key (docs/model-file.md): a fitted value stays in it,
+    so that the model file calibrate writes is one the loader takes."""
+    if key in ("damping", "friction"):
+        return field_bounds(AirSpringTable, key)
+    if key == "polytropic_exponent":
+        return field_bounds(RigTable, key)
+    return field_bounds(PipeTable, key.split(".", 1)[1])
+
+
+def _eta_bounds(keys: list[str], theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of eta = ln(theta / theta0): within ETA_MAX and within each key's range."""
+    lo, hi = np.full(len(keys), -ETA_MAX), np.full(len(keys), ETA_MAX)
+    for i, (k, t0) in enumerate(zip(keys, theta0)):
+        a, b = key_bounds(k)
+        if a > 0:
+            lo[i] = max(lo[i], math.log(a / t0))
+        if math.isfinite(b):
+            hi[i] = min(hi[i], math.log(b / t0))
+    return lo, hi
 
 
 def current_value(rig: Rig, key: str) -> float:
@@ -422,10 +451,12 @@ def _nlp(Phi: ca.Function, pr: _Problem, n_eta: int, delay: tuple[float, bool]):
     return {"x": Z, "f": f, "g": g}, hess, nn
 
 
-def _bounds(nx_nodes: int, n_eta: int, delay: tuple[float, bool]) -> np.ndarray:
-    """Upper and lower bounds (2, n) of the decision vector: |eta| <= ETA_MAX, d in [0, 0.1]."""
-    lo = np.concatenate([np.full(nx_nodes, -np.inf), np.full(n_eta, -ETA_MAX)])
-    hi = -lo
+def _bounds(nx_nodes: int, eta: tuple[np.ndarray, np.ndarray], delay: tuple[float, bool]
+            ) -> np.ndarray:
+    """Upper and lower bounds (2, n) of the decision vector: eta within `_eta_bounds`, d in
+    [0, 0.1]."""
+    lo = np.concatenate([np.full(nx_nodes, -np.inf), eta[0]])
+    hi = np.concatenate([np.full(nx_nodes, np.inf), eta[1]])
     if delay[1]:
         lo = np.append(lo, -delay[0] / DELAY_SCALE)
         hi = np.append(hi, (DELAY_MAX - delay[0]) / DELAY_SCALE)
@@ -462,7 +493,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     nz = pr.nx * nn
     z0 = _settled_nodes(Phi, pr, _initial_nodes(pr, rec), delay[0]).ravel(order="F")
     z0 = np.concatenate([z0, np.zeros(len(pkeys) + int(delay[1]))])
-    lb, ub = _bounds(nz, len(pkeys), delay)
+    lb, ub = _bounds(nz, _eta_bounds(pkeys, theta0), delay)
     lb[pr.held()] = ub[pr.held()] = z0[pr.held()]
     z = np.array(S(x0=z0, lbg=0, ubg=0, lbx=lb, ubx=ub)["x"]).ravel()
     if not np.all(np.isfinite(z)) or S.stats()["return_status"] == "Invalid_Number_Detected":

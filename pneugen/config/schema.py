@@ -54,13 +54,29 @@ def one_of(*choices: str) -> Rule:
 
 
 def in_range(lo: float, hi: float) -> Rule:
-    """lo <= v <= hi."""
-    return _rule(f"in [{lo:g}, {hi:g}]", lambda v: lo <= v <= hi)
+    """lo <= v <= hi (the rule's `bounds`: (lo, hi))."""
+    rule = _rule(f"in [{lo:g}, {hi:g}]", lambda v: lo <= v <= hi)
+    rule.bounds = (lo, hi)
+    return rule
 
 
 def above(lo: float, hi: float) -> Rule:
-    """lo < v <= hi (a positive quantity with a plausible top)."""
-    return _rule(f"in ({lo:g}, {hi:g}]", lambda v: lo < v <= hi)
+    """lo < v <= hi (a positive quantity with a plausible top; `bounds`: (lo, hi))."""
+    rule = _rule(f"in ({lo:g}, {hi:g}]", lambda v: lo < v <= hi)
+    rule.bounds = (lo, hi)
+    return rule
+
+
+def field_bounds(table: type, name: str) -> tuple[float, float]:
+    """(lo, hi) of a numeric key of a table (its range rules; (-inf, inf) without one): what a
+    value computed for the key (a calibration's) must stay within to be written back."""
+    f = {f.name: f for f in dataclasses.fields(table)}[name]
+    lo, hi = -float("inf"), float("inf")
+    for rule in f.metadata.get("rules", ()):
+        b = getattr(rule, "bounds", None)
+        if b is not None:
+            lo, hi = max(lo, b[0]), min(hi, b[1])
+    return lo, hi
 
 
 def at_most(n: int) -> Rule:
