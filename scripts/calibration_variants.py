@@ -34,6 +34,8 @@ VARIANTS = {  # name: (keys set in the truth besides TRUTH, an edit of the truth
                             .replace("valve_m = 0.5", "valve_m = 0.65")),
     "all + inertive narrow": ({"polytropic_exponent": 1.3, "friction": 5.0,
                                "valve_delay": 0.015}, inertive_text),
+    "mass +5 %": ({}, lambda s: s.replace("sprung_mass = 115.0", "sprung_mass = 120.75")),
+    "reservoir +10 %": ({}, lambda s: s.replace("volume = 24.0e-3", "volume = 26.4e-3")),
 }
 
 

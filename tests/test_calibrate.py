@@ -193,3 +193,35 @@ def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
         errs[name] = (r.rms_error_x / r.rms_x, r.rms_error_p_s / r.rms_p_s)
     assert errs["default"][0] <= 0.10 and errs["default"][1] <= 0.15, errs
     assert errs["before"][0] > 0.3, errs
+
+
+def test_the_sprung_mass_is_identified_from_the_recordings_static_pressure():
+    """A rig 5 % heavier than its model file (inflated to the same height): Sec. 3's static
+    identification at the recording's mean pressure gives its mass within 0.5 %; the fit and
+    the file it writes take it (`identified_mass`)."""
+    heavy = parse_rig(PHYS.read_text().replace("sprung_mass = 115.0", "sprung_mass = 120.75"))
+    t, y, yd, m = excitation(1, T=4.0, n_switch=2)
+    rec = synthesize(heavy, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
+    rig = load_rig(PHYS)
+    fit_rig, (M, se, M0) = C.identified_mass(rig, rec)
+    assert M0 == 115.0 and abs(M / 120.75 - 1) < 0.005 and 0 < se < 0.01 * M
+    assert fit_rig.M == pytest.approx(M)
+    text = C.fitted_model_text(PHYS.read_text(), {C.MASS_KEY: M})
+    assert parse_rig(text).M == pytest.approx(M, rel=1e-5)
+
+
+@pytest.mark.slow
+def test_a_recording_at_another_load_is_fitted_at_its_own_mass():
+    """The benchmark's truth 5 % heavier than the file: the default fit replays another
+    recording within 10 % / 15 % (at the file's mass it was 177 %: docs/model.md)."""
+    text = PHYS.read_text()
+    truth = parse_rig(C.fitted_model_text(text.replace("sprung_mass = 115.0",
+                                                       "sprung_mass = 120.75"), TRUTH))
+    recs = []
+    for seed in (1, 2):
+        t, y, yd, m = excitation(seed, T=30.0, n_switch=6)
+        recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed))
+    fit = C.calibrate(load_rig(PHYS), recs[0])
+    assert abs(fit.values[C.MASS_KEY] / 120.75 - 1) < 0.005
+    r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
+    assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s

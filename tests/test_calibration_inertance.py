@@ -86,7 +86,8 @@ def test_calibration_of_an_inertive_model_recovers_valve_C_and_damping(capsys):
     fit = C.calibrate(_rig({"damping": 80.0}), rec, list(TRUTH), n_windows=3)
     with capsys.disabled():
         print()
-        for k, v in fit.values.items():
+        for k in fit.keys:
+            v = fit.values[k]
             print(f"{k}: {v:.4g} +- {fit.stderr[k]:.2g} (truth {TRUTH[k]:.4g}, start "
                   f"{fit.start[k]:.4g})")
         print(f"{fit.iterations} iterations, {fit.seconds:.1f} s")

@@ -40,6 +40,7 @@ import numpy as np
 from ..config.rig import AirSpringTable, PipeTable, RigTable
 from ..config.schema import field_bounds
 from ..errors import PneugenError
+from ..identify.static_reading import identify
 from ..model.plant import inertive_pipes, physical_plant_expressions
 from ..model.rigfile import Rig
 from .recording import Recording, openings
@@ -53,6 +54,7 @@ PRIOR = 1e-4  # weight of eta^2: keeps a parameter the data cannot see at its st
 ETA_MAX = 3.0  # |ln(theta/theta0)| <= 3: a fitted value within a factor 20 of its start
 DEFAULT_FLOOR = {"damping": 50.0, "friction": 5.0}  # start of a key that is 0 in the file
 DELAY_KEY = "valve_delay"  # --fit key of the valve delay ([valves] delay)
+MASS_KEY = "sprung_mass"  # identified from the recording's static pressure, not fitted
 DELAY_SCALE = 0.01  # s per unit of the delay's IPOPT variable
 DELAY_MAX = 0.1  # s: the range of [valves] delay
 
@@ -121,6 +123,8 @@ def _eta_bounds(keys: list[str], theta0: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def current_value(rig: Rig, key: str) -> float:
+    if key == MASS_KEY:
+        return float(rig.M)
     a = rig.file.air_spring
     if key in ("damping", "friction"):
         return getattr(a, key)
@@ -476,6 +480,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
         raise PneugenError(f"--fit: {k}: {skipped[k]}: nothing in it depends on the key")
     keys = [k for k in keys if k not in skipped]
     _check_static(rig, rec)
+    rig, mass = identified_mass(rig, rec)
     if not keys:
         raise PneugenError("the recording opens no pipe and no key is left to fit (record "
                            "switches of every pipe: README, \"Recording the rig\")")
@@ -511,14 +516,37 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
            "p_s": float(np.sqrt(np.mean((X[2] - pr.pm) ** 2)))}
     order = pkeys + [DELAY_KEY] * int(delay[1])
     perm = [order.index(k) for k in keys]
-    return FitResult(keys, {k: float(fitted[k]) for k in keys}, start,
-                     {k: float(se[k]) for k in keys}, corr[np.ix_(perm, perm)], res,
+    return FitResult(keys, {**{k: float(fitted[k]) for k in keys}, MASS_KEY: mass[0]},
+                     {**start, MASS_KEY: mass[2]},
+                     {**{k: float(se[k]) for k in keys}, MASS_KEY: mass[1]},
+                     corr[np.ix_(perm, perm)], res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
                      len(pr.node_samples) - len(pr.starts), time.process_time() - c0,
                      bool(S.stats()["success"]), skipped)
 
 
 STATIC_TOLERANCE = 0.5  # relative: the recording's mean p_s against the model's static pressure
+
+
+def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, float]]:
+    """(the rig carrying the recording's sprung mass, (M, its standard error, the model's M)):
+    Sec. 3's static identification (`identify.static_reading`), as the board makes it at
+    power-on: the mean spring pressure over the record's first `[firmware] startup_time` (a
+    recording starts at rest: README, "Recording the rig") at the static height z0 (x is
+    measured from it; the mean over a whole record is off by the mean sag the excitation and
+    the switches leave, ~1 % on 4 s). The load is the rig's state of the day, not a parameter
+    to fit: a reference rig 5 % heavier than its model file replayed at 177 % after a fit at
+    the file's mass (docs/model.md). An implausible reading keeps the file's mass (its
+    standard error then infinite)."""
+    n = max(2, min(len(rec.p_s), int(round(rig.file.firmware.startup_time / rec.dt))))
+    p = float(np.mean(rec.p_s[:n]))
+    ident = identify(rig, p, rig.z0)
+    M0 = float(rig.M)
+    if not bool(ident.valid):
+        return rig, (M0, math.inf, M0)
+    M = float(ident.M)
+    se = M * float(np.std(rec.p_s[:n])) / math.sqrt(n) / max(abs(p), 1.0)
+    return rig.with_mass(M), (M, se, M0)
 
 
 def _check_static(rig: Rig, rec: Recording) -> None:
@@ -624,7 +652,7 @@ def fitted_model_text(text: str, values: dict) -> str:
             continue
         if key in ("damping", "friction"):
             span = _table_span(lines, "[air_spring]")
-        elif key == "polytropic_exponent":
+        elif key in ("polytropic_exponent", MASS_KEY):
             span = _table_span(lines, "[rig]")
         else:
             name, key = key.split(".", 1)
