@@ -176,8 +176,9 @@ def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
     """A rig off the model file in its valves, lines and damping (the benchmark's truth) and
     also in n (1.3 against 1.0), Coulomb friction (5 N against 0) and the valve delay (15 against
     10 ms): the default keys replay another recording within 10 % (x) and 15 % (p_s); the
-    valves and the damping alone (the default before) do not come near (docs/model.md, "What the
-    default fit covers")."""
+    valves and the damping alone (the default before) replayed such rigs at 31-107 %
+    (docs/model.md, "What the default fit covers"; scripts/calibration_variants.py); the model
+    file as it was replays far off."""
     text = PHYS.read_text()
     truth = parse_rig(C.fitted_model_text(text, {**TRUTH, "polytropic_exponent": 1.3,
                                                  "friction": 5.0, C.DELAY_KEY: 0.015}))
@@ -186,13 +187,12 @@ def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
         t, y, yd, m = excitation(seed, T=30.0, n_switch=6)
         recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed))
     rig = load_rig(PHYS)
-    errs = {}
-    for name, keys in (("default", None), ("before", ["narrow.valve_C", "wide.valve_C", "damping"])):
-        fit = C.calibrate(rig, recs[0], keys)
-        r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
-        errs[name] = (r.rms_error_x / r.rms_x, r.rms_error_p_s / r.rms_p_s)
-    assert errs["default"][0] <= 0.10 and errs["default"][1] <= 0.15, errs
-    assert errs["before"][0] > 0.3, errs
+    fit = C.calibrate(rig, recs[0])
+    assert abs(fit.values["polytropic_exponent"] / 1.3 - 1) < 0.05
+    r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
+    assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
+    r0 = replay(rig, recs[1])
+    assert r0.rms_error_x > 0.5 * r0.rms_x
 
 
 def test_the_sprung_mass_is_identified_from_the_recordings_static_pressure():
