@@ -208,6 +208,7 @@ def test_the_sprung_mass_is_identified_from_the_recordings_static_pressure():
     assert fit_rig.M == pytest.approx(M)
     text = C.fitted_model_text(PHYS.read_text(), {C.MASS_KEY: M})
     assert parse_rig(text).M == pytest.approx(M, rel=1e-5)
+    assert "identified from the recording's start" in text
 
 
 @pytest.mark.slow

@@ -624,10 +624,13 @@ def _interval_jacobians(Phi: ca.Function, pr: _Problem, X: np.ndarray, par: np.n
 def _set_key(lines: list[str], lo: int, hi: int, key: str, value: float) -> list[str]:
     """Set `key = value` in lines[lo:hi] (one table), replacing the key's line or adding it
     after the table's first line."""
+    how = ("identified from the recording's start (pneugen calibrate, Sec. 3)"
+           if key == MASS_KEY else "fitted (pneugen calibrate)")
+    line = f"{key} = {value:.6g}  # {how}"
     for i in range(lo, hi):
         if lines[i].split("=", 1)[0].strip() == key:
-            return lines[:i] + [f"{key} = {value:.6g}  # fitted (pneugen calibrate)"] + lines[i + 1:]
-    return lines[:lo + 1] + [f"{key} = {value:.6g}  # fitted (pneugen calibrate)"] + lines[lo + 1:]
+            return lines[:i] + [line] + lines[i + 1:]
+    return lines[:lo + 1] + [line] + lines[lo + 1:]
 
 
 def _table_span(lines: list[str], header: str, pipe: str | None = None) -> tuple[int, int]:
