@@ -580,6 +580,9 @@ def _parser_calibrate(sub) -> None:
                         "a laminar pipe's restriction; damping, friction, "
                         "polytropic_exponent, valve_delay; also e.g. <pipe>.length, "
                         "<pipe>.diameter)")
+    p.add_argument("--keep-mass", action="store_true",
+                   help="keep the model file's sprung_mass (default: identified from the "
+                        "recording's first startup_time at rest, Sec. 3)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=cmd_calibrate)
 
@@ -604,7 +607,7 @@ def cmd_calibrate(args) -> int:
     if keys is not None:
         check_keys(rig, keys)
     rec = read_recording(args.recording, rig)
-    fit = calibrate(rig, rec, keys)
+    fit = calibrate(rig, rec, keys, keep_mass=args.keep_mass)
     src = Path(rig.source).read_text(encoding="utf-8")
     write_text(Path(args.out), fitted_model_text(src, fit.values))
     if args.json:

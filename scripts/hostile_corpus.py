@@ -153,6 +153,9 @@ def cases(tmp: Path) -> list[tuple[str, str, list[str], str]]:
     out.append(("recordings", "another load (p_s 0 gauge)",
                 ["calibrate", "--model", PHYSICAL, "--recording", write("rl.csv", recording(p0=0.0)),
                  "--out", tmp / "m3.toml"], "refuse"))
+    out.append(("recordings", "not at rest at its start (p_s swings 8 %)",
+                ["calibrate", "--model", PHYSICAL, "--recording", write("rs.csv", recording(p=2e4)),
+                 "--out", tmp / "m4.toml"], "refuse"))
     sig = write("keep.csv", CSVS[-1][1])
     out.append(("nothing destroyed", "estimate --output = --input",
                 ["estimate", "--kind", "harmonic", "--input", sig, "--output", sig], "refuse"))

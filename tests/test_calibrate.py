@@ -2,14 +2,16 @@
 the parameters of a synthetic rig it does not know, replay measures the model, bad input is
 one line (exit 2)."""
 
+import json
+
 import casadi as ca
 import numpy as np
 import pytest
 
 from pneugen.bench.calibrate import TRUTH, excitation
 from pneugen.calibration import fit as C
-from pneugen.calibration.recording import (delayed_openings, openings, read_recording, synthesize,
-                                           write_recording)
+from pneugen.calibration.recording import (Recording, delayed_openings, openings, read_recording,
+                                           synthesize, write_recording)
 from pneugen.calibration.replay import replay
 from pneugen.model.rigfile import load_rig, parse_rig
 
@@ -144,22 +146,6 @@ def test_fitted_valve_delay_goes_to_the_valves_table(model_text):
     assert parse_rig(C.fitted_model_text(bare, {C.DELAY_KEY: 0.02})).file.valves.delay == 0.02
 
 
-@pytest.mark.slow
-def test_calibration_fits_the_delay_with_the_connection(tmp_path):
-    """The default keys and the delay together, on a rig off the model file in its valves,
-    lines, damping and delay (the benchmark's truth with 18 ms): the delay lands within 2 ms
-    and the damping within 10 % (the valve conductances absorb the unfitted line lengths,
-    docs/model.md)."""
-    text = PHYS.read_text()
-    truth = parse_rig(C.fitted_model_text(text, {**TRUTH, C.DELAY_KEY: 0.018}))
-    t, y, yd, m = excitation(1, T=20.0, n_switch=6)
-    rec = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
-    rig = load_rig(PHYS)
-    fit = C.calibrate(rig, rec, C.default_keys(rig))
-    assert fit.converged and abs(fit.values[C.DELAY_KEY] - 0.018) < 0.002
-    assert abs(fit.values["damping"] - TRUTH["damping"]) < 0.1 * TRUTH["damping"]
-
-
 def test_a_fitted_value_stays_in_its_keys_documented_range():
     """eta's bounds are the key's range (`key_bounds`, from the model file's rules): n in
     [1, 1.67] from a start at 1 (a fit once wrote n = 0.978, a file the loader refuses)."""
@@ -175,10 +161,12 @@ def test_a_fitted_value_stays_in_its_keys_documented_range():
 def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
     """A rig off the model file in its valves, lines and damping (the benchmark's truth) and
     also in n (1.3 against 1.0), Coulomb friction (5 N against 0) and the valve delay (15 against
-    10 ms): the default keys replay another recording within 10 % (x) and 15 % (p_s); the
-    valves and the damping alone (the default before) replayed such rigs at 31-107 %
-    (docs/model.md, "What the default fit covers"; scripts/calibration_variants.py); the model
-    file as it was replays far off."""
+    10 ms): the fit converges with n within 5 %, the friction within 10 %, the delay within
+    1 ms and the damping within 10 % (the valve conductances absorb the unfitted line lengths,
+    docs/model.md), and replays another recording within 10 % (x) and 15 % (p_s); the valves
+    and the damping alone (the default before) replayed such rigs at 31-107 % (docs/model.md,
+    "What the default fit covers"; scripts/calibration_variants.py); the model file as it was
+    replays far off."""
     text = PHYS.read_text()
     truth = parse_rig(C.fitted_model_text(text, {**TRUTH, "polytropic_exponent": 1.3,
                                                  "friction": 5.0, C.DELAY_KEY: 0.015}))
@@ -188,7 +176,10 @@ def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
         recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed))
     rig = load_rig(PHYS)
     fit = C.calibrate(rig, recs[0])
-    assert abs(fit.values["polytropic_exponent"] / 1.3 - 1) < 0.05
+    v = fit.values
+    assert fit.converged and abs(v["polytropic_exponent"] / 1.3 - 1) < 0.05
+    assert abs(v["friction"] / 5.0 - 1) < 0.1 and abs(v[C.DELAY_KEY] - 0.015) < 0.001
+    assert abs(v["damping"] / TRUTH["damping"] - 1) < 0.1
     r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
     assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
     r0 = replay(rig, recs[1])
@@ -209,6 +200,40 @@ def test_the_sprung_mass_is_identified_from_the_recordings_static_pressure():
     text = C.fitted_model_text(PHYS.read_text(), {C.MASS_KEY: M})
     assert parse_rig(text).M == pytest.approx(M, rel=1e-5)
     assert "identified from the recording's start" in text
+
+
+def _resonant_record(rig, cut: float):
+    """A 1 mm tone at the narrow configuration's resonance (3.2 Hz) from rest for 4.5 s, the
+    wide pipe opened at 3.8 s, the first `cut` s removed."""
+    t = np.arange(4501) / 1000.0
+    y, yd = 1e-3 * np.sin(2 * np.pi * 3.2 * t), 2e-3 * np.pi * 3.2 * np.cos(2 * np.pi * 3.2 * t)
+    m = np.where(t >= 3.8, 2, 1)
+    rec = synthesize(rig, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
+    k = int(round(cut * 1000))
+    return Recording(rec.t[k:] - rec.t[k], rec.y[k:], rec.x[k:], rec.p_s[k:], rec.valves[k:])
+
+
+def test_a_recording_that_does_not_start_at_rest_is_refused_or_fitted_at_the_files_mass(tmp_path):
+    """Cut 3 s into a resonance, the start window's spring pressure swings by ~28 % of its mean:
+    the mass Sec. 3 would read there is refused in one line, before any fit; --keep-mass takes
+    the model file's. From rest, the same record passes, and the motion the tone makes in its
+    first 0.1 s counts in the mass's standard error (it is 0.9 % off there)."""
+    rig = load_rig(PHYS)
+    moving = _resonant_record(rig, 3.0)
+    with pytest.raises(C.PneugenError, match="does not start at rest"):
+        C.identified_mass(rig, moving)
+    _, (M, se, _) = C.identified_mass(rig, _resonant_record(rig, 0.0))
+    assert abs(M - rig.M) < 3 * se and se > 0.003 * M
+    path = tmp_path / "r.csv"
+    write_recording(path, moving)
+    base = ["calibrate", "--model", PHYS, "--recording", path, "--fit", "damping", "--json"]
+    assert_one_line_error(run_cli(*base, "--out", tmp_path / "a.toml"), "does not start at rest",
+                          code=2)
+    assert not (tmp_path / "a.toml").exists()
+    r = run_cli(*base, "--out", tmp_path / "b.toml", "--keep-mass", timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert set(json.loads(r.stdout)["parameters"]) == {"damping"}
+    assert load_rig(tmp_path / "b.toml").M == rig.M
 
 
 @pytest.mark.slow

@@ -468,8 +468,9 @@ def _bounds(nx_nodes: int, eta: tuple[np.ndarray, np.ndarray], delay: tuple[floa
 
 
 def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows: int = 6,
-              max_iter: int = 40) -> FitResult:
-    """Fit `keys` (default `default_keys`) of `rig` to the recording (module doc)."""
+              max_iter: int = 40, keep_mass: bool = False) -> FitResult:
+    """Fit `keys` (default `default_keys`) of `rig` to the recording (module doc), at the
+    sprung mass identified from its start (`identified_mass`; keep_mass: the model file's)."""
     t0, c0 = time.perf_counter(), time.process_time()
     given = keys is not None
     keys = list(keys or default_keys(rig))
@@ -480,7 +481,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
         raise PneugenError(f"--fit: {k}: {skipped[k]}: nothing in it depends on the key")
     keys = [k for k in keys if k not in skipped]
     _check_static(rig, rec)
-    rig, mass = identified_mass(rig, rec)
+    rig, mass = (rig, None) if keep_mass else identified_mass(rig, rec)
     if not keys:
         raise PneugenError("the recording opens no pipe and no key is left to fit (record "
                            "switches of every pipe: README, \"Recording the rig\")")
@@ -516,9 +517,10 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
            "p_s": float(np.sqrt(np.mean((X[2] - pr.pm) ** 2)))}
     order = pkeys + [DELAY_KEY] * int(delay[1])
     perm = [order.index(k) for k in keys]
-    return FitResult(keys, {**{k: float(fitted[k]) for k in keys}, MASS_KEY: mass[0]},
-                     {**start, MASS_KEY: mass[2]},
-                     {**{k: float(se[k]) for k in keys}, MASS_KEY: mass[1]},
+    m = {} if mass is None else {MASS_KEY: mass}
+    return FitResult(keys, {**{k: float(fitted[k]) for k in keys}, **{k: v[0] for k, v in m.items()}},
+                     {**start, **{k: v[2] for k, v in m.items()}},
+                     {**{k: float(se[k]) for k in keys}, **{k: v[1] for k, v in m.items()}},
                      corr[np.ix_(perm, perm)], res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
                      len(pr.node_samples) - len(pr.starts), time.process_time() - c0,
@@ -526,6 +528,8 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
 
 
 STATIC_TOLERANCE = 0.5  # relative: the recording's mean p_s against the model's static pressure
+REST_TOLERANCE = 0.02  # relative: p_s's motion over the start window (the identified mass's
+# error is at most about this: a rig 5 % off its file's mass replayed at 177 %)
 
 
 def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, float]]:
@@ -536,17 +540,35 @@ def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, 
     measured from it; the mean over a whole record is off by the mean sag the excitation and
     the switches leave, ~1 % on 4 s). The load is the rig's state of the day, not a parameter
     to fit: a reference rig 5 % heavier than its model file replayed at 177 % after a fit at
-    the file's mass (docs/model.md). An implausible reading keeps the file's mass (its
-    standard error then infinite)."""
+    the file's mass (docs/model.md). The standard error counts the noise and the motion in
+    that window (`start_motion`); a start that moves by more than REST_TOLERANCE of the
+    pressure is refused. An implausible reading keeps the file's mass (its standard error then
+    infinite)."""
     n = max(2, min(len(rec.p_s), int(round(rig.file.firmware.startup_time / rec.dt))))
     p = float(np.mean(rec.p_s[:n]))
+    motion, noise = start_motion(rec.p_s[:n])
+    if motion > REST_TOLERANCE * abs(p):
+        raise PneugenError(
+            f"the recording does not start at rest: over its first {n * rec.dt:.3g} s (the "
+            f"sprung mass is identified there, Sec. 3) p_s moves by {motion:.3g} Pa rms beyond "
+            f"its noise, {100 * motion / max(abs(p), 1.0):.2g} % of its mean (at most "
+            f"{100 * REST_TOLERANCE:g} %): record from rest, or pass --keep-mass")
     ident = identify(rig, p, rig.z0)
     M0 = float(rig.M)
     if not bool(ident.valid):
         return rig, (M0, math.inf, M0)
     M = float(ident.M)
-    se = M * float(np.std(rec.p_s[:n])) / math.sqrt(n) / max(abs(p), 1.0)
+    se = M * math.hypot(noise / math.sqrt(n), motion) / max(abs(p), 1.0)
     return rig.with_mass(M), (M, se, M0)
+
+
+def start_motion(s: np.ndarray) -> tuple[float, float]:
+    """(the rms of a record window's motion beyond its white noise, the noise's rms): the noise
+    variance from the first differences (var(diff) / 2: a 1-7 Hz motion sampled at 1 kHz adds
+    ~1e-4 of its own variance there), the motion's as what is left of the window's variance."""
+    s = np.asarray(s, float)
+    noise = float(np.var(np.diff(s))) / 2 if len(s) > 1 else 0.0
+    return math.sqrt(max(0.0, float(np.var(s)) - noise)), math.sqrt(noise)
 
 
 def _check_static(rig: Rig, rec: Recording) -> None:
