@@ -12,6 +12,7 @@ from pneugen.bench.calibrate import TRUTH, excitation
 from pneugen.calibration import fit as C
 from pneugen.calibration.recording import (Recording, delayed_openings, openings, read_recording,
                                            synthesize, write_recording)
+from pneugen.calibration import replay as R
 from pneugen.calibration.replay import replay
 from pneugen.model.rigfile import load_rig, parse_rig
 
@@ -69,6 +70,25 @@ def test_recording_round_trip_and_replay_of_the_truth_is_exact(tmp_path):
     back = read_recording(write_recording(tmp_path / "r.csv", rec), rig)
     r = replay(rig, back)
     assert r.rms_error_x < 1e-3 * r.rms_x and r.rms_error_p_s < 1e-3 * r.rms_p_s
+
+
+@pytest.mark.parametrize("cut", [0.0, 2.5])
+def test_replay_fits_its_initial_state_to_the_records_start(cut):
+    """The model's own record with the LVDT noise the paper quotes (0.1 mm here; 70 um rms
+    there) and 1 kPa on p_s replays within twice the noise: v from the first two samples (0.07
+    m/s off) left a free oscillation, 12.9 % of x's rms on a 20 s record. Cut 2.5 s in (the
+    record starts in motion, the reservoir off the spring's pressure) the same."""
+    rig = load_rig(PHYS)
+    t, y, yd, m = excitation(2, T=6.0, n_switch=2)
+    rec = synthesize(rig, t, y, yd, m, noise_x=1e-4, noise_p=1000.0, seed=2)
+    k = int(round(cut * 1000))
+    rec = Recording(rec.t[k:] - rec.t[k], rec.y[k:], rec.x[k:], rec.p_s[k:], rec.valves[k:])
+    r = replay(rig, rec)
+    assert r.rms_error_x <= 2 * 1e-4 and r.rms_error_p_s <= 2 * 1000.0
+    v0 = (rec.x[1] - rec.x[0]) / rec.dt
+    xi0 = R.initial_state(rig, rec)
+    xi_true = synthesize(rig, t, y, yd, m, seed=2)
+    assert abs(xi0[1] - np.gradient(xi_true.x, 1e-3)[k]) < 0.2 * abs(v0 - np.gradient(xi_true.x, 1e-3)[k])
 
 
 @pytest.mark.slow

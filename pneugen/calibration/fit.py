@@ -43,7 +43,7 @@ from ..errors import PneugenError
 from ..identify.static_reading import identify
 from ..model.plant import inertive_pipes, physical_plant_expressions
 from ..model.rigfile import Rig
-from .recording import Recording, openings
+from .recording import Recording, openings, motion_and_noise
 
 RK4_STEP = 2  # samples of the 1 kHz record per RK4 step
 INTERVAL = 5  # RK4 steps per shooting interval
@@ -541,12 +541,12 @@ def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, 
     the switches leave, ~1 % on 4 s). The load is the rig's state of the day, not a parameter
     to fit: a reference rig 5 % heavier than its model file replayed at 177 % after a fit at
     the file's mass (docs/model.md). The standard error counts the noise and the motion in
-    that window (`start_motion`); a start that moves by more than REST_TOLERANCE of the
+    that window (`motion_and_noise`); a start that moves by more than REST_TOLERANCE of the
     pressure is refused. An implausible reading keeps the file's mass (its standard error then
     infinite)."""
     n = max(2, min(len(rec.p_s), int(round(rig.file.firmware.startup_time / rec.dt))))
     p = float(np.mean(rec.p_s[:n]))
-    motion, noise = start_motion(rec.p_s[:n])
+    motion, noise = motion_and_noise(rec.p_s[:n])
     if motion > REST_TOLERANCE * abs(p):
         raise PneugenError(
             f"the recording does not start at rest: over its first {n * rec.dt:.3g} s (the "
@@ -560,15 +560,6 @@ def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, 
     M = float(ident.M)
     se = M * math.hypot(noise / math.sqrt(n), motion) / max(abs(p), 1.0)
     return rig.with_mass(M), (M, se, M0)
-
-
-def start_motion(s: np.ndarray) -> tuple[float, float]:
-    """(the rms of a record window's motion beyond its white noise, the noise's rms): the noise
-    variance from the first differences (var(diff) / 2: a 1-7 Hz motion sampled at 1 kHz adds
-    ~1e-4 of its own variance there), the motion's as what is left of the window's variance."""
-    s = np.asarray(s, float)
-    noise = float(np.var(np.diff(s))) / 2 if len(s) > 1 else 0.0
-    return math.sqrt(max(0.0, float(np.var(s)) - noise)), math.sqrt(noise)
 
 
 def _check_static(rig: Rig, rec: Recording) -> None:

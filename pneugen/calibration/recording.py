@@ -19,6 +19,7 @@ them within a step (`delayed_openings`); `pneugen calibrate --fit valve_delay` f
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -167,3 +168,12 @@ def synthesize(rig: Rig, t: np.ndarray, y: np.ndarray, yd: np.ndarray, valves: n
     x = xi[:, 0] + noise_x * rng.standard_normal(len(t))
     p = xi[:, 2] - rig.file.rig.atmospheric_pressure + noise_p * rng.standard_normal(len(t))
     return Recording(t, y, x, p, np.asarray(valves, int))
+
+
+def motion_and_noise(s: np.ndarray) -> tuple[float, float]:
+    """(the rms of a record window's motion beyond its white noise, the noise's rms): the noise
+    variance from the first differences (var(diff) / 2: a 1-7 Hz motion sampled at 1 kHz adds
+    ~1e-4 of its own variance there), the motion's as what is left of the window's variance."""
+    s = np.asarray(s, float)
+    noise = float(np.var(np.diff(s))) / 2 if len(s) > 1 else 0.0
+    return math.sqrt(max(0.0, float(np.var(s)) - noise)), math.sqrt(noise)
