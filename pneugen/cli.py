@@ -578,7 +578,8 @@ def _parser_calibrate(sub) -> None:
     p.add_argument("--fit", default=None, metavar="K1,K2",
                    help="keys to fit (default: each valve's valve_C, a bare pipe's length, "
                         "a laminar pipe's restriction; damping, friction, "
-                        "polytropic_exponent, valve_delay; also e.g. <pipe>.length, "
+                        "polytropic_exponent, valve_delay, air_spring.volume, "
+                        "air_spring.effective_area_slope; also e.g. <pipe>.length, "
                         "<pipe>.diameter)")
     p.add_argument("--keep-mass", action="store_true",
                    help="keep the model file's sprung_mass (default: identified from the "
@@ -616,9 +617,9 @@ def cmd_calibrate(args) -> int:
         for k, v in fit.values.items():
             se = fit.stderr[k]
             err = f"+- {se:.2g}" if math.isfinite(se) else "(not identified by the record)"
-            print(f"{k:20s} {v:.5g} {err}   (start {fit.start[k]:.5g})")
+            print(f"{k:31s} {v:.5g} {err}   (start {fit.start[k]:.5g})")
         for k, why in fit.skipped.items():
-            print(f"{k:20s} not fitted: {why}")
+            print(f"{k:31s} not fitted: {why}")
         print(f"residual rms: x {fit.residual_rms['x']:.3g} m, p_s {fit.residual_rms['p_s']:.3g} Pa;"
               f" {fit.iterations} iterations, {fit.seconds:.1f} s -> {args.out}")
         if not fit.converged:

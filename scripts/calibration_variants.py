@@ -25,7 +25,8 @@ from pneugen.calibration.recording import synthesize  # noqa: E402
 from pneugen.calibration.replay import replay  # noqa: E402
 from pneugen.model.rigfile import load_rig, parse_rig  # noqa: E402
 
-VARIANTS = {  # name: (keys set in the truth besides TRUTH, an edit of the truth's text)
+NOISE = (1e-5, 100.0)  # the benchmark's recordings: x (m), p_s (Pa) white-noise std
+VARIANTS = {  # name: (keys set in the truth besides TRUTH, an edit of the truth's text[, noise])
     "bench": ({}, None),
     "n=1.3": ({"polytropic_exponent": 1.3}, None),
     "friction 5 N": ({"friction": 5.0}, None),
@@ -36,18 +37,25 @@ VARIANTS = {  # name: (keys set in the truth besides TRUTH, an edit of the truth
                                "valve_delay": 0.015}, inertive_text),
     "mass +5 %": ({}, lambda s: s.replace("sprung_mass = 115.0", "sprung_mass = 120.75")),
     "reservoir +10 %": ({}, lambda s: s.replace("volume = 24.0e-3", "volume = 26.4e-3")),
+    "spring volume +10 %": ({}, lambda s: s.replace("volume = 0.55e-3", "volume = 0.605e-3")),
+    "area slope -30 %": ({}, lambda s: s.replace("effective_area_slope = -9.0e-2",
+                                                 "effective_area_slope = -6.3e-2")),
+    "noise 0.1 mm, 1 kPa": ({}, None, (1e-4, 1000.0)),
+    "all + noise 0.1 mm, 1 kPa": ({"polytropic_exponent": 1.3, "friction": 5.0,
+                                   "valve_delay": 0.015}, None, (1e-4, 1000.0)),
 }
 
 
 def run_variant(name: str, keys: list[str] | None) -> str:
-    extra, edit = VARIANTS[name]
+    extra, edit, *rest = VARIANTS[name]
+    nx, npr = rest[0] if rest else NOISE
     base = PHYSICAL.read_text()
     truth = parse_rig(fitted_model_text(edit(base) if edit else base, {**TRUTH, **extra}))
     sub = 4 if edit is inertive_text else 1  # an inertive truth: bench.calibrate's substeps
     recs = []
     for seed in (1, 2):
         t, y, yd, m = excitation(seed)
-        recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed,
+        recs.append(synthesize(truth, t, y, yd, m, noise_x=nx, noise_p=npr, seed=seed,
                                substeps=sub))
     model = load_rig(PHYSICAL)
     t0 = time.perf_counter()
@@ -59,7 +67,8 @@ def run_variant(name: str, keys: list[str] | None) -> str:
     return (f"{name:22s} fit {sec:5.1f} s, {fit.iterations:2d} it, converged {fit.converged} | "
             f"replay x {100 * r.rms_error_x / r.rms_x:5.1f} %, p_s "
             f"{100 * r.rms_error_p_s / r.rms_p_s:5.1f} % | start x "
-            f"{100 * r0.rms_error_x / r0.rms_x:5.1f} % | {vals}")
+            f"{100 * r0.rms_error_x / r0.rms_x:5.1f} % | the noise alone x "
+            f"{100 * nx / r.rms_x:4.1f} % | {vals}")
 
 
 def main() -> int:

@@ -106,7 +106,8 @@ def test_calibration_recovers_a_rig_it_does_not_know(tmp_path):
 
 def test_fit_keys_follow_each_pipes_law(model_text):
     rig = load_rig(PHYS)
-    rest = ["damping", "friction", "polytropic_exponent", C.DELAY_KEY]
+    rest = ["damping", "friction", "polytropic_exponent", C.DELAY_KEY, "air_spring.volume",
+            "air_spring.effective_area_slope"]
     assert C.default_keys(rig) == ["narrow.valve_C", "wide.valve_C", *rest]
     assert "narrow.length" in C.fit_keys(rig) and "narrow.restriction" not in C.fit_keys(rig)
     lam = parse_rig(model_text)
@@ -197,6 +198,7 @@ def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
     rig = load_rig(PHYS)
     fit = C.calibrate(rig, recs[0])
     v = fit.values
+    assert all(e is None or e > 0 for e in fit.to_json()["standard_errors"].values())
     assert fit.converged and abs(v["polytropic_exponent"] / 1.3 - 1) < 0.05
     assert abs(v["friction"] / 5.0 - 1) < 0.1 and abs(v[C.DELAY_KEY] - 0.015) < 0.001
     assert abs(v["damping"] / TRUTH["damping"] - 1) < 0.1

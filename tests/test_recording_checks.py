@@ -57,7 +57,8 @@ def test_keys_of_a_pipe_the_recording_never_opens_are_not_fitted(tmp_path):
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
     assert set(d["parameters"]) == {"narrow.valve_C", "damping", "friction",
-                                    "polytropic_exponent", "valve_delay", "sprung_mass"}
+                                    "polytropic_exponent", "valve_delay", "sprung_mass",
+                                    "air_spring.volume", "air_spring.effective_area_slope"}
     assert "wide.valve_C" in d["not_fitted"] and "never opens pipe wide" in d["not_fitted"]["wide.valve_C"]
     assert out.is_file()
     r = run_cli(*["calibrate", "--model", str(PHYS), "--recording", str(rec), "--out",

@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     print(f"fit: {f['seconds']:.1f} s, {f['iterations']} iterations, {f['windows']} windows")
     for k, v in f["parameters"].items():
         se = f["standard_errors"][k]
-        print(f"  {k:20s} {v:.4g} " + (f"+- {se:.2g}" if se is not None else "(not identified)")
+        print(f"  {k:31s} {v:.4g} " + (f"+- {se:.2g}" if se is not None else "(not identified)")
               + f"  (truth {r['truth'][k]:.4g}, start {f['start'][k]:.4g})")
     for name, d in r["replay"].items():
         print(f"replay {name:20s} x: {100 * d['relative_error_x']:.1f} % of rms, p_s: "

@@ -41,7 +41,8 @@ from ..config.rig import AirSpringTable, PipeTable, RigTable
 from ..config.schema import field_bounds
 from ..errors import PneugenError
 from ..identify.static_reading import identify
-from ..model.plant import inertive_pipes, physical_plant_expressions
+from ..model.characteristic import LinearCharacteristic
+from ..model.plant import SPRING_KEYS, inertive_pipes, physical_plant_expressions
 from ..model.rigfile import Rig
 from .recording import Recording, openings, motion_and_noise
 
@@ -52,7 +53,8 @@ WINDOW = 0.5  # s per fitted window
 LEAD = 0.1  # s of a window before the valve switch it holds
 PRIOR = 1e-4  # weight of eta^2: keeps a parameter the data cannot see at its start value
 ETA_MAX = 3.0  # |ln(theta/theta0)| <= 3: a fitted value within a factor 20 of its start
-DEFAULT_FLOOR = {"damping": 50.0, "friction": 5.0}  # start of a key that is 0 in the file
+DEFAULT_FLOOR = {"damping": 50.0, "friction": 5.0,  # start of a key that is 0 in the file
+                 "air_spring.effective_area_slope": -1e-2}
 DELAY_KEY = "valve_delay"  # --fit key of the valve delay ([valves] delay)
 MASS_KEY = "sprung_mass"  # identified from the recording's static pressure, not fitted
 DELAY_SCALE = 0.01  # s per unit of the delay's IPOPT variable
@@ -62,6 +64,9 @@ DELAY_MAX = 0.1  # s: the range of [valves] delay
 def fit_keys(rig: Rig) -> list[str]:
     """Every key `--fit` accepts for this rig."""
     keys = ["damping", "friction", "polytropic_exponent", DELAY_KEY]
+    linear = isinstance(rig.characteristic, LinearCharacteristic)
+    if linear and all(p.name != "air_spring" for p in rig.pipes):  # (a pipe's keys are name.key)
+        keys += list(SPRING_KEYS)
     for p in rig.pipes:
         law = "laminar" if p.connection is None else p.connection.law
         mine = (["restriction"] if law == "laminar" else
@@ -73,16 +78,20 @@ def fit_keys(rig: Rig) -> list[str]:
 
 def default_keys(rig: Rig) -> list[str]:
     """The physical connection model: each valve's sonic conductance (a laminar pipe: its C_r);
-    the bellows' viscous damping and Coulomb friction; the polytropic index and the valve delay.
-    The lines' lengths are kept: with the valves they are ~0.99 correlated on a switching record
-    (fit them with --fit when a blow-down test separates them). Why n, the friction and the
-    delay too (docs/model.md, "What the default fit covers"): a rig whose n is 1.3 against the
-    file's 1.0 replayed at 107 % error after a fit of the valves and the damping alone, one
-    with 5 N of friction at 31 %; with them, every variant tried within 6 %."""
+    the bellows' viscous damping and Coulomb friction; the polytropic index and the valve delay;
+    on a linear characteristic the spring's volume and the slope of its effective area. The
+    lines' lengths are kept: with the valves they are ~0.99 correlated on a switching record
+    (fit them with --fit when a blow-down test separates them). Why the keys besides the valves
+    and the damping (docs/model.md, "What the default fit covers"): a rig whose n is 1.3
+    against the file's 1.0 replayed at 107 % error after a fit of the valves and the damping
+    alone, one with 5 N of friction at 31 %, one whose spring is 10 % larger at 49 % and one
+    whose area slope is 30 % smaller at 119 % after a fit of the keys before these two; with
+    them, every variant tried within 5 %."""
     keys = [f"{p.name}.restriction" if p.connection is None else
             f"{p.name}.valve_C" if "valve" in p.connection.law else f"{p.name}.length"
             for p in rig.pipes]
-    return keys + ["damping", "friction", "polytropic_exponent", DELAY_KEY]
+    spring = [k for k in SPRING_KEYS if k in fit_keys(rig)]
+    return keys + ["damping", "friction", "polytropic_exponent", DELAY_KEY] + spring
 
 
 def unexcited(rig: Rig, keys: list[str], valves: np.ndarray) -> dict:
@@ -91,7 +100,7 @@ def unexcited(rig: Rig, keys: list[str], valves: np.ndarray) -> dict:
     opened = int(np.bitwise_or.reduce(np.asarray(valves, int))) if len(valves) else 0
     out = {}
     for k in keys:
-        name = k.split(".", 1)[0] if "." in k else None
+        name = k.split(".", 1)[0] if "." in k and k not in SPRING_KEYS else None
         if name is None:
             continue
         j = [p.name for p in rig.pipes].index(name)
@@ -105,20 +114,26 @@ def key_bounds(key: str) -> tuple[float, float]:
     so that the model file calibrate writes is one the loader takes."""
     if key in ("damping", "friction"):
         return field_bounds(AirSpringTable, key)
+    if key in SPRING_KEYS:
+        return field_bounds(AirSpringTable, key.split(".", 1)[1])
     if key == "polytropic_exponent":
         return field_bounds(RigTable, key)
     return field_bounds(PipeTable, key.split(".", 1)[1])
 
 
 def _eta_bounds(keys: list[str], theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of eta = ln(theta / theta0): within ETA_MAX and within each key's range."""
+    """Bounds of eta = ln(theta / theta0): within ETA_MAX and within each key's range (theta
+    keeps theta0's sign: a negative start, the area slope's, is bounded by its range's lower
+    end in magnitude)."""
     lo, hi = np.full(len(keys), -ETA_MAX), np.full(len(keys), ETA_MAX)
     for i, (k, t0) in enumerate(zip(keys, theta0)):
         a, b = key_bounds(k)
+        if t0 < 0:
+            a, b = -b, -a
         if a > 0:
-            lo[i] = max(lo[i], math.log(a / t0))
+            lo[i] = max(lo[i], math.log(a / abs(t0)))
         if math.isfinite(b):
-            hi[i] = min(hi[i], math.log(b / t0))
+            hi[i] = min(hi[i], math.log(b / abs(t0)))
     return lo, hi
 
 
@@ -132,6 +147,8 @@ def current_value(rig: Rig, key: str) -> float:
         return rig.file.rig.polytropic_exponent
     if key == DELAY_KEY:
         return rig.file.valves.delay
+    if key in SPRING_KEYS:
+        return getattr(a, key.split(".", 1)[1])
     name, k = key.split(".", 1)
     p = rig.pipe(name)
     return p.restriction if k == "restriction" else getattr(p.connection, k)
@@ -511,13 +528,13 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     fitted = dict(zip(pkeys, theta0 * np.exp(par[:len(pkeys)])), **({DELAY_KEY: d} if delay[1] else {}))
     X = pr.off[:, None] + pr.scale[:, None] * z[:nz].reshape(pr.nx, nn, order="F")
     sd, corr = _standard_errors(Phi, pr, X, par, delay, d)
-    unit = np.append(theta0 * np.exp(par[:len(pkeys)]), [DELAY_SCALE] * int(delay[1]))
+    unit = np.append(np.abs(theta0) * np.exp(par[:len(pkeys)]), [DELAY_SCALE] * int(delay[1]))
     se = dict(zip(pkeys + [DELAY_KEY] * int(delay[1]), unit * sd))
     res = {"x": float(np.sqrt(np.mean((X[0] - pr.xm) ** 2))),
            "p_s": float(np.sqrt(np.mean((X[2] - pr.pm) ** 2)))}
     order = pkeys + [DELAY_KEY] * int(delay[1])
     perm = [order.index(k) for k in keys]
-    m = {} if mass is None else {MASS_KEY: mass}
+    m = {} if mass is None else {MASS_KEY: mass}  # (M, its standard error, the file's M)
     return FitResult(keys, {**{k: float(fitted[k]) for k in keys}, **{k: v[0] for k, v in m.items()}},
                      {**start, **{k: v[2] for k, v in m.items()}},
                      {**{k: float(se[k]) for k in keys}, **{k: v[1] for k, v in m.items()}},
@@ -666,8 +683,9 @@ def fitted_model_text(text: str, values: dict) -> str:
         if key == DELAY_KEY:
             lines = _set_key(lines, *_table_span(lines, "[valves]"), "delay", v)
             continue
-        if key in ("damping", "friction"):
+        if key in ("damping", "friction") or key in SPRING_KEYS:
             span = _table_span(lines, "[air_spring]")
+            key = key.split(".", 1)[-1]
         elif key in ("polytropic_exponent", MASS_KEY):
             span = _table_span(lines, "[rig]")
         else:

@@ -71,6 +71,13 @@ class LinearCharacteristic(_Curves):
         return {S.A_st: self.area0, S.lam: self.area_slope, S.V_st: self.volume0,
                 S.kappa: self.volume_slope}
 
+    def symbolic(self) -> tuple[sp.Lambda, sp.Lambda]:
+        """(A_s(z), V_s(z)) in the symbols of `operating_values` (what a calibration varies;
+        `area`/`volume` carry the numbers)."""
+        zz = sp.Dummy("z")
+        return (sp.Lambda(zz, S.A_st + S.lam * (zz - _f(self.z0))),
+                sp.Lambda(zz, S.V_st + S.kappa * (zz - _f(self.z0))))
+
 
 @dataclass(frozen=True)
 class PolynomialCharacteristic(_Curves):

@@ -86,6 +86,9 @@ def _newton_law(p) -> bool:
 
 
 PLANT_KEYS = {"damping": S.c_s, "polytropic_exponent": S.n}  # theta keys of the symbolic model
+# theta keys of a linear characteristic (`LinearCharacteristic.symbolic`): the spring's volume
+# and the slope of its effective area at z0 (the area itself is the static reading's, Sec. 3)
+SPRING_KEYS = {"air_spring.volume": S.V_st, "air_spring.effective_area_slope": S.lam}
 
 
 def _connections(rig: Rig, xi, w, theta: dict, held):
@@ -117,14 +120,16 @@ def _connections(rig: Rig, xi, w, theta: dict, held):
 def _physical(rig: Rig, theta: dict | None, held_flows: bool):
     theta = theta or {}
     ch = rig.characteristic
-    nl = nonlinear_model(flow=S.Q).with_characteristic(ch.area(), ch.volume())
+    curves = (ch.symbolic() if any(k in theta for k in SPRING_KEYS) else (ch.area(), ch.volume()))
+    nl = nonlinear_model(flow=S.Q).with_characteristic(*curves)
     npipe = len(rig.pipes)
     xi, u = ca.SX.sym("xi", state_size(rig)), ca.SX.sym("u", 2)
     w = ca.SX.sym("w", npipe + 1)
     held = ca.SX.sym("q", sum(map(_newton_law, rig.pipes))) if held_flows else None
     Qs, Qr, extra, newton = _connections(rig, xi, w, theta, held)
     mapping = {sym: float(val) for sym, val in rig.values().items() if sym != S.C_r}
-    mapping.update({sym: theta[k] for k, sym in PLANT_KEYS.items() if k in theta})
+    mapping.update({sym: theta[k] for k, sym in {**PLANT_KEYS, **SPRING_KEYS}.items()
+                    if k in theta})
     mapping.update({S.x: xi[0], S.v: xi[1], S.p_s: xi[2], S.p_r: xi[3], S.y: u[0], S.ydot: u[1],
                     S.Q: Qs})
     memo: dict = {}
@@ -138,7 +143,7 @@ def _physical(rig: Rig, theta: dict | None, held_flows: bool):
 def physical_plant_expressions(rig: Rig, theta: dict | None = None):
     """(xi, u, w, rhs, force): Eq. (1) with Q = sum_j w_j Q_j + w_extra Eq. (2) (module doc);
     an inertive pipe adds its states (mdot, p_m) after the four. theta: overrides for
-    calibration (`connection_flows`, PLANT_KEYS, "friction")."""
+    calibration (`connection_flows`, PLANT_KEYS, SPRING_KEYS, "friction")."""
     xi, u, w, rhs, force, _, _ = _physical(rig, theta, False)
     return xi, u, w, rhs, force
 
