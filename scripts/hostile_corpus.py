@@ -146,16 +146,13 @@ def cases(tmp: Path) -> list[tuple[str, str, list[str], str]]:
         want = "accept" if "must" in label else "refuse"
         out.append(("recordings", label, ["replay", "--model", PHYSICAL, "--recording",
                                           write(f"r{i}.csv", text), "--json"], want))
-    out.append(("recordings", "--fit a pipe never opened",
-                ["calibrate", "--model", PHYSICAL, "--recording",
-                 write("rn.csv", recording().replace(",2\n", ",1\n")), "--out", tmp / "m2.toml",
-                 "--fit", "wide.valve_C"], "refuse"))
-    out.append(("recordings", "another load (p_s 0 gauge)",
-                ["calibrate", "--model", PHYSICAL, "--recording", write("rl.csv", recording(p0=0.0)),
-                 "--out", tmp / "m3.toml"], "refuse"))
-    out.append(("recordings", "not at rest at its start (p_s swings 8 %)",
-                ["calibrate", "--model", PHYSICAL, "--recording", write("rs.csv", recording(p=2e4)),
-                 "--out", tmp / "m4.toml"], "refuse"))
+    for i, (label, text, more) in enumerate([
+            ("--fit a pipe never opened", recording().replace(",2\n", ",1\n"), ["--fit", "wide.valve_C"]),
+            ("another load (p_s 0 gauge)", recording(p0=0.0), []),
+            ("not at rest at its start (p_s swings 8 %)", recording(p=2e4), [])]):
+        out.append(("recordings", label, ["calibrate", "--model", PHYSICAL, "--recording",
+                                          write(f"rc{i}.csv", text), "--out", tmp / f"cal{i}.toml", *more],
+                    "refuse"))
     sig = write("keep.csv", CSVS[-1][1])
     out.append(("nothing destroyed", "estimate --output = --input",
                 ["estimate", "--kind", "harmonic", "--input", sig, "--output", sig], "refuse"))

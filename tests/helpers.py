@@ -1,5 +1,5 @@
 """Helpers shared by the tests (subprocess CLI runs, one-line error checks, the
-fault-override scenario)."""
+fault-override scenario, a calibration of the benchmark's truth)."""
 
 import dataclasses
 import os
@@ -9,11 +9,33 @@ from pathlib import Path
 
 import numpy as np
 
+from pneugen.bench.calibrate import TRUTH, excitation
+from pneugen.calibration import fit as C
+from pneugen.calibration.recording import synthesize
+from pneugen.calibration.replay import replay
+from pneugen.model.rigfile import load_rig, parse_rig
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "nieto2011.toml"
+PHYSICAL = ROOT / "models" / "nieto2011_physical.toml"
+
+
+def calibrate_truth(values: dict, T: float = 30.0):
+    """The physical model file fitted (the default keys) on a T s record (six switches, seed 1)
+    of the calibration benchmark's truth with `values` also set: (the fit, the replay of a
+    second record (seed 2) on the fitted file, its replay on the file itself)."""
+    text = PHYSICAL.read_text()
+    truth = parse_rig(C.fitted_model_text(text, {**TRUTH, **values}))
+    recs = []
+    for seed in (1, 2):
+        t, y, yd, m = excitation(seed, T=T, n_switch=6)
+        recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed))
+    rig = load_rig(PHYSICAL)
+    fit = C.calibrate(rig, recs[0])
+    return (fit, replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1]),
+            replay(rig, recs[1]))
 
 
 def run_cli(*args, check=False, timeout=600, env=None):

@@ -16,7 +16,7 @@ from pneugen.calibration import replay as R
 from pneugen.calibration.replay import replay
 from pneugen.model.rigfile import load_rig, parse_rig
 
-from .helpers import ROOT, assert_one_line_error, run_cli
+from .helpers import ROOT, assert_one_line_error, calibrate_truth, run_cli
 
 PHYS = ROOT / "models" / "nieto2011_physical.toml"
 
@@ -91,17 +91,33 @@ def test_replay_fits_its_initial_state_to_the_records_start(cut):
     assert abs(xi0[1] - np.gradient(xi_true.x, 1e-3)[k]) < 0.2 * abs(v0 - np.gradient(xi_true.x, 1e-3)[k])
 
 
+def test_the_laminar_model_calibrates_on_a_physical_record(model_text):
+    """The paper's laminar law (Eq. 2) has its wide pipe's pressures equalise at ~6e3 1/s, far
+    outside RK4's region at the fit's 2 ms step: the fit met NaN (a one-line error); with ROS2
+    on the (p_s, p_r) block (`fit._stiff_pressures`) it converges, and the calibrated laminar
+    file replays the physical rig's record within 10 % (x) and 15 % (p_s)."""
+    lam = parse_rig(model_text)
+    assert C._stiff_pressures(lam, 2e-3) == [2, 3] and C._stiff_pressures(load_rig(PHYS), 2e-3) == []
+    t, y, yd, m = excitation(1, T=8.0, n_switch=2)
+    rec = synthesize(load_rig(PHYS), t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
+    fit = C.calibrate(lam, rec)
+    assert fit.converged
+    r = replay(parse_rig(C.fitted_model_text(model_text, fit.values)), rec)
+    assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
+
+
 @pytest.mark.slow
 def test_calibration_recovers_a_rig_it_does_not_know(tmp_path):
     """The benchmark (pneugen.bench.calibrate): fit on one synthetic recording, replay another;
-    errors within 10 % (x) and 15 % (p_s) of their rms; the fit moves every parameter toward the
-    truth."""
+    errors within 10 % (x) and 15 % (p_s) of their rms; the paper's laminar law, as filed and
+    calibrated the same way, replays worse (108 % and 17.5 % of x against 3.3 %)."""
     from pneugen.bench.calibrate import run
 
     r = run(tmp_path)
     fit = r["replay"]["fitted"]
     assert fit["relative_error_x"] <= 0.10 and fit["relative_error_p_s"] <= 0.15
     assert r["replay"]["laminar (paper)"]["relative_error_x"] > fit["relative_error_x"]
+    assert r["replay"]["laminar, calibrated"]["relative_error_x"] > 2 * fit["relative_error_x"]
 
 
 def test_fit_keys_follow_each_pipes_law(model_text):
@@ -188,23 +204,14 @@ def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
     and the damping alone (the default before) replayed such rigs at 31-107 % (docs/model.md,
     "What the default fit covers"; scripts/calibration_variants.py); the model file as it was
     replays far off."""
-    text = PHYS.read_text()
-    truth = parse_rig(C.fitted_model_text(text, {**TRUTH, "polytropic_exponent": 1.3,
-                                                 "friction": 5.0, C.DELAY_KEY: 0.015}))
-    recs = []
-    for seed in (1, 2):
-        t, y, yd, m = excitation(seed, T=30.0, n_switch=6)
-        recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed))
-    rig = load_rig(PHYS)
-    fit = C.calibrate(rig, recs[0])
+    fit, r, r0 = calibrate_truth({"polytropic_exponent": 1.3, "friction": 5.0,
+                                  C.DELAY_KEY: 0.015})
     v = fit.values
     assert all(e is None or e > 0 for e in fit.to_json()["standard_errors"].values())
     assert fit.converged and abs(v["polytropic_exponent"] / 1.3 - 1) < 0.05
     assert abs(v["friction"] / 5.0 - 1) < 0.1 and abs(v[C.DELAY_KEY] - 0.015) < 0.001
     assert abs(v["damping"] / TRUTH["damping"] - 1) < 0.1
-    r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
     assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
-    r0 = replay(rig, recs[1])
     assert r0.rms_error_x > 0.5 * r0.rms_x
 
 

@@ -6,14 +6,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from pneugen.bench.calibrate import TRUTH, excitation
 from pneugen.calibration import fit as C
-from pneugen.calibration.recording import synthesize
-from pneugen.calibration.replay import replay
 from pneugen.model.plant import SPRING_KEYS, physical_plant_expressions
 from pneugen.model.rigfile import load_rig, parse_rig
 
-from .helpers import ROOT
+from .helpers import ROOT, calibrate_truth
 
 PHYS = ROOT / "models" / "nieto2011_physical.toml"
 VOLUME, SLOPE = "air_spring.volume", "air_spring.effective_area_slope"
@@ -83,17 +80,8 @@ def test_the_default_fit_covers_a_spring_larger_than_its_file_and_a_flatter_area
     flatter: the default fit lands both within 3 % and replays another recording within 10 %
     (x) and 15 % (p_s); the keys before these two replayed such rigs at 49 % and 119 %
     (docs/model.md, "What the default fit covers"); the file itself replays far off."""
-    text = PHYS.read_text()
-    truth = parse_rig(C.fitted_model_text(text, {**TRUTH, VOLUME: 0.605e-3, SLOPE: -6.3e-2}))
-    recs = []
-    for seed in (1, 2):
-        t, y, yd, m = excitation(seed, T=30.0, n_switch=6)
-        recs.append(synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed))
-    rig = load_rig(PHYS)
-    fit = C.calibrate(rig, recs[0])
+    fit, r, r0 = calibrate_truth({VOLUME: 0.605e-3, SLOPE: -6.3e-2})
     assert abs(fit.values[VOLUME] / 0.605e-3 - 1) < 0.03
     assert abs(fit.values[SLOPE] / -6.3e-2 - 1) < 0.03 and fit.stderr[SLOPE] > 0
-    r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
     assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
-    r0 = replay(rig, recs[1])
     assert r0.rms_error_x > 0.5 * r0.rms_x

@@ -43,6 +43,7 @@ from ..errors import PneugenError
 from ..identify.static_reading import identify
 from ..model.characteristic import LinearCharacteristic
 from ..model.plant import SPRING_KEYS, inertive_pipes, physical_plant_expressions
+from ..model import numeric as N
 from ..model.rigfile import Rig
 from .recording import Recording, openings, motion_and_noise
 
@@ -198,11 +199,14 @@ def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float,
     classical RK4 step each (y, ydot at its start, middle and end sample); "ros2": ROS2_SUBSTEPS
     `ros2_step`s each (one per sample, both with the step's W[:, k]), J the inertive pipes'
     (mdot, p_m) block. Default: ros2 for a rig with an inertive pipe (its tube's node, 0.3-1.7e4
-    1/s, is far outside RK4's stability region at h = 2 ms), else rk4. The block J: the other
+    1/s, is far outside RK4's stability region at h = 2 ms) or a fast laminar pipe (J the (p_s,
+    p_r) block, `_stiff_pressures`; RK4 met NaN on the paper's wide pipe), else rk4. The block J: the other
     states' fastest mode (~8e2 1/s) is inside the explicit part's region at 1 ms as it is inside
     RK4's at 2 ms; against the whole J it had the same accuracy (test_calibration_inertance) with
     a third of the operations and a fit 4x faster."""
-    method = method or ("ros2" if inertive_pipes(rig) else "rk4")
+    h = RK4_STEP * dt
+    fast = _stiff_pressures(rig, h)
+    method = method or ("ros2" if inertive_pipes(rig) or fast else "rk4")
     eta = ca.SX.sym("eta", len(keys))
     theta = {k: theta0[i] * ca.exp(eta[i]) for i, k in enumerate(keys)}
     xi, u, w, rhs, _ = physical_plant_expressions(rig, theta)
@@ -210,8 +214,7 @@ def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float,
     S = RK4_STEP * INTERVAL
     X, Y = ca.SX.sym("X", xi.numel()), ca.SX.sym("Y", 2, S + 1)
     W = ca.SX.sym("W", w.numel(), INTERVAL)
-    h = RK4_STEP * dt
-    stiff = list(range(4, xi.numel())) or None  # the inertive pipes' (mdot, p_m)
+    stiff = list(range(4, xi.numel())) or fast or None  # the inertive pipes' (mdot, p_m)
     ros2 = ros2_step(xi, u, w, eta, rhs, h / ROS2_SUBSTEPS, stiff) if method == "ros2" else None
     x = X
     for k in range(INTERVAL):
@@ -228,6 +231,21 @@ def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float,
         k4 = f(x + h * k3, b, wk, eta)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function("Phi", [X, Y, W, eta], [x])
+
+
+RK4_LIMIT = 2.0  # |lambda| h beyond which RK4 is not used (its region ends at 2.79 on the real axis)
+
+
+def _stiff_pressures(rig: Rig, h: float) -> list[int]:
+    """[2, 3] (p_s, p_r: ROS2 takes their block implicitly) for a rig with a laminar pipe whose
+    linearised fastest mode, the pressures' equalisation through it (about n p C_r / V_s:
+    6.4e3 1/s for the paper's wide pipe), is beyond RK4_LIMIT / h; else []. (A physical line's
+    modes are slower: its conductance falls with the flow.)"""
+    lam = [p.restriction for p in rig.pipes if p.connection is None]
+    if not lam:
+        return []
+    fastest = max(np.max(np.abs(np.linalg.eigvals(N.linear_matrices(rig, c)[0]))) for c in lam)
+    return [2, 3] if fastest * h > RK4_LIMIT else []
 
 
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)  # L-stable: R(z) -> 0 as z -> -infinity
