@@ -149,10 +149,11 @@ def cases(tmp: Path) -> list[tuple[str, str, list[str], str]]:
     for i, (label, text, more) in enumerate([
             ("--fit a pipe never opened", recording().replace(",2\n", ",1\n"), ["--fit", "wide.valve_C"]),
             ("another load (p_s 0 gauge)", recording(p0=0.0), []),
-            ("not at rest at its start (p_s swings 8 %)", recording(p=2e4), [])]):
+            ("not at rest at its start (must fit at the file's mass)", recording(p=2e4),
+             ["--fit", "damping"])]):
         out.append(("recordings", label, ["calibrate", "--model", PHYSICAL, "--recording",
                                           write(f"rc{i}.csv", text), "--out", tmp / f"cal{i}.toml", *more],
-                    "refuse"))
+                    "accept" if "must" in label else "refuse"))
     sig = write("keep.csv", CSVS[-1][1])
     out.append(("nothing destroyed", "estimate --output = --input",
                 ["estimate", "--kind", "harmonic", "--input", sig, "--output", sig], "refuse"))

@@ -242,27 +242,30 @@ def _resonant_record(rig, cut: float):
     return Recording(rec.t[k:] - rec.t[k], rec.y[k:], rec.x[k:], rec.p_s[k:], rec.valves[k:])
 
 
-def test_a_recording_that_does_not_start_at_rest_is_refused_or_fitted_at_the_files_mass(tmp_path):
+def test_a_recording_that_does_not_start_at_rest_is_fitted_at_the_files_mass(tmp_path):
     """Cut 3 s into a resonance, the start window's spring pressure swings by ~28 % of its mean:
-    the mass Sec. 3 would read there is refused in one line, before any fit; --keep-mass takes
-    the model file's. From rest, the same record passes, and the motion the tone makes in its
-    first 0.1 s counts in the mass's standard error (it is 0.9 % off there)."""
+    the mass Sec. 3 would read there is not taken; the fit goes on at the model file's, with a
+    one-line warning naming it (--keep-mass: the same, without the warning). From rest, the
+    same record's mass is identified, and the motion the tone makes in its first 0.1 s counts
+    in the mass's standard error (it is 0.9 % off there)."""
     rig = load_rig(PHYS)
     moving = _resonant_record(rig, 3.0)
-    with pytest.raises(C.PneugenError, match="does not start at rest"):
-        C.identified_mass(rig, moving)
+    with pytest.warns(C.CalibrationWarning, match="does not start at rest"):
+        assert C.identified_mass(rig, moving) == (rig, None)
     _, (M, se, _) = C.identified_mass(rig, _resonant_record(rig, 0.0))
     assert abs(M - rig.M) < 3 * se and se > 0.003 * M
     path = tmp_path / "r.csv"
     write_recording(path, moving)
     base = ["calibrate", "--model", PHYS, "--recording", path, "--fit", "damping", "--json"]
-    assert_one_line_error(run_cli(*base, "--out", tmp_path / "a.toml"), "does not start at rest",
-                          code=2)
-    assert not (tmp_path / "a.toml").exists()
-    r = run_cli(*base, "--out", tmp_path / "b.toml", "--keep-mass", timeout=600)
-    assert r.returncode == 0, r.stderr
-    assert set(json.loads(r.stdout)["parameters"]) == {"damping"}
-    assert load_rig(tmp_path / "b.toml").M == rig.M
+    for out, more in (("a.toml", []), ("b.toml", ["--keep-mass"])):
+        r = run_cli(*base, "--out", tmp_path / out, *more, timeout=600)
+        assert r.returncode == 0, r.stderr
+        warned = [ln for ln in r.stderr.splitlines() if ln.startswith("pneugen: warning:")]
+        assert warned == [] if more else (len(warned) == 1 and "does not start at rest" in
+                                          warned[0] and "115 kg" in warned[0])
+        assert set(json.loads(r.stdout)["parameters"]) == {"damping"}
+        assert load_rig(tmp_path / out).M == rig.M
+        assert "identified from" not in (tmp_path / out).read_text()
 
 
 @pytest.mark.slow

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -567,7 +568,11 @@ REST_TOLERANCE = 0.02  # relative: p_s's motion over the start window (the ident
 # error is at most about this: a rig 5 % off its file's mass replayed at 177 %)
 
 
-def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, float]]:
+class CalibrationWarning(UserWarning):
+    """A calibration that goes on with a fallback (the CLI prints it on stderr)."""
+
+
+def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, float] | None]:
     """(the rig carrying the recording's sprung mass, (M, its standard error, the model's M)):
     Sec. 3's static identification (`identify.static_reading`), as the board makes it at
     power-on: the mean spring pressure over the record's first `[firmware] startup_time` (a
@@ -576,25 +581,28 @@ def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, 
     the switches leave, ~1 % on 4 s). The load is the rig's state of the day, not a parameter
     to fit: a reference rig 5 % heavier than its model file replayed at 177 % after a fit at
     the file's mass (docs/model.md). The standard error counts the noise and the motion in
-    that window (`motion_and_noise`); a start that moves by more than REST_TOLERANCE of the
-    pressure is refused. An implausible reading keeps the file's mass (its standard error then
-    infinite)."""
+    that window (`motion_and_noise`). A start that moves by more than REST_TOLERANCE of the
+    pressure, or an implausible reading, keeps the model file's mass (None) with a
+    CalibrationWarning: the record is still one to fit, at the file's load."""
     n = max(2, min(len(rec.p_s), int(round(rig.file.firmware.startup_time / rec.dt))))
     p = float(np.mean(rec.p_s[:n]))
     motion, noise = motion_and_noise(rec.p_s[:n])
+    kept = f"the model file's sprung_mass ({float(rig.M):g} kg) is kept"
     if motion > REST_TOLERANCE * abs(p):
-        raise PneugenError(
+        warnings.warn(
             f"the recording does not start at rest: over its first {n * rec.dt:.3g} s (the "
             f"sprung mass is identified there, Sec. 3) p_s moves by {motion:.3g} Pa rms beyond "
-            f"its noise, {100 * motion / max(abs(p), 1.0):.2g} % of its mean (at most "
-            f"{100 * REST_TOLERANCE:g} %): record from rest, or pass --keep-mass")
+            f"its noise, {100 * motion / max(abs(p), 1.0):.2g} % of its mean (more than "
+            f"{100 * REST_TOLERANCE:g} %): {kept}", CalibrationWarning, stacklevel=2)
+        return rig, None
     ident = identify(rig, p, rig.z0)
-    M0 = float(rig.M)
     if not bool(ident.valid):
-        return rig, (M0, math.inf, M0)
+        warnings.warn(f"the recording's static reading ({p:.4g} Pa gauge at z0) gives no "
+                      f"plausible mass (Sec. 3): {kept}", CalibrationWarning, stacklevel=2)
+        return rig, None
     M = float(ident.M)
     se = M * math.hypot(noise / math.sqrt(n), motion) / max(abs(p), 1.0)
-    return rig.with_mass(M), (M, se, M0)
+    return rig.with_mass(M), (M, se, float(rig.M))
 
 
 def _check_static(rig: Rig, rec: Recording) -> None:
