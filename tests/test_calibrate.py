@@ -195,20 +195,27 @@ def test_a_fitted_value_stays_in_its_keys_documented_range():
 
 
 @pytest.mark.slow
-def test_the_default_fit_covers_a_rig_off_in_n_friction_and_delay(tmp_path):
+def test_the_default_fit_covers_a_rig_off_in_n_friction_delay_and_its_spring():
     """A rig off the model file in its valves, lines and damping (the benchmark's truth) and
-    also in n (1.3 against 1.0), Coulomb friction (5 N against 0) and the valve delay (15 against
-    10 ms): the fit converges with n within 5 %, the friction within 10 %, the delay within
-    1 ms and the damping within 10 % (the valve conductances absorb the unfitted line lengths,
-    docs/model.md), and replays another recording within 10 % (x) and 15 % (p_s); the valves
-    and the damping alone (the default before) replayed such rigs at 31-107 % (docs/model.md,
-    "What the default fit covers"; scripts/calibration_variants.py); the model file as it was
-    replays far off."""
+    also in n (1.3 against 1.0), Coulomb friction (5 N against 0), the valve delay (15 against
+    10 ms), the spring's volume (10 % larger) and its area slope (30 % flatter): the fit
+    converges with n within 5 %, the volume, the slope and n / V_s within 3 %, the friction
+    within 10 %, the delay within 1 ms and the damping within 10 % (the valve conductances
+    absorb the unfitted line lengths, docs/model.md), every standard error positive, and
+    replays another recording within 10 % (x) and 15 % (p_s); the valves and the damping alone
+    (the default before) replayed such rigs at 31-107 %, the keys before the spring's at 49 %
+    and 119 % (docs/model.md, "What the default fit covers"; scripts/calibration_variants.py);
+    the model file as it was replays far off."""
+    V, lam = 0.605e-3, -6.3e-2
     fit, r, r0 = calibrate_truth({"polytropic_exponent": 1.3, "friction": 5.0,
-                                  C.DELAY_KEY: 0.015})
+                                  C.DELAY_KEY: 0.015, "air_spring.volume": V,
+                                  "air_spring.effective_area_slope": lam})
     v = fit.values
     assert all(e is None or e > 0 for e in fit.to_json()["standard_errors"].values())
     assert fit.converged and abs(v["polytropic_exponent"] / 1.3 - 1) < 0.05
+    assert abs(v["air_spring.volume"] / V - 1) < 0.03
+    assert abs(v["polytropic_exponent"] / v["air_spring.volume"] / (1.3 / V) - 1) < 0.03
+    assert abs(v["air_spring.effective_area_slope"] / lam - 1) < 0.03
     assert abs(v["friction"] / 5.0 - 1) < 0.1 and abs(v[C.DELAY_KEY] - 0.015) < 0.001
     assert abs(v["damping"] / TRUTH["damping"] - 1) < 0.1
     assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s

@@ -1,6 +1,8 @@
 """The air spring's volume and effective-area slope as calibration keys (`fit.fit_keys`,
 `model.plant.SPRING_KEYS`): the symbolic plant with them as CasADi symbols is the plant of the
-model file that states their values; bounds, writing, and which rigs offer them."""
+model file that states their values; bounds, writing, and which rigs offer them. (The fit of a
+truth with both off: tests/test_calibrate.py, `test_the_default_fit_covers_a_rig_off_in_n_
+friction_delay_and_its_spring`.)"""
 
 import casadi as ca
 import numpy as np
@@ -10,7 +12,7 @@ from pneugen.calibration import fit as C
 from pneugen.model.plant import SPRING_KEYS, physical_plant_expressions
 from pneugen.model.rigfile import load_rig, parse_rig
 
-from .helpers import ROOT, calibrate_truth
+from .helpers import ROOT
 
 PHYS = ROOT / "models" / "nieto2011_physical.toml"
 VOLUME, SLOPE = "air_spring.volume", "air_spring.effective_area_slope"
@@ -73,15 +75,3 @@ def test_a_measured_characteristic_offers_no_spring_keys(model_text):
     with pytest.raises(C.PneugenError, match="unknown key 'air_spring.volume'"):
         C.check_keys(parse_rig(text), [VOLUME])
 
-
-@pytest.mark.slow
-def test_the_default_fit_covers_a_spring_larger_than_its_file_and_a_flatter_area():
-    """The benchmark's truth with a spring volume 10 % above the file's and an area slope 30 %
-    flatter: the default fit lands both within 3 % and replays another recording within 10 %
-    (x) and 15 % (p_s); the keys before these two replayed such rigs at 49 % and 119 %
-    (docs/model.md, "What the default fit covers"); the file itself replays far off."""
-    fit, r, r0 = calibrate_truth({VOLUME: 0.605e-3, SLOPE: -6.3e-2})
-    assert abs(fit.values[VOLUME] / 0.605e-3 - 1) < 0.03
-    assert abs(fit.values[SLOPE] / -6.3e-2 - 1) < 0.03 and fit.stderr[SLOPE] > 0
-    assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
-    assert r0.rms_error_x > 0.5 * r0.rms_x
