@@ -53,8 +53,7 @@ def inertive_text(text: str) -> str:
     return text.replace("valve_m = 0.5\n", "valve_m = 0.5\ninertance = true\n", 1)
 
 
-def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = False,
-        laminar_fit: bool = True) -> dict:
+def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = False) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     text = inertive_text(PHYSICAL.read_text()) if inertance else PHYSICAL.read_text()
     start = out / "start.toml" if inertance else PHYSICAL
@@ -81,13 +80,11 @@ def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = Fa
     rep = {"fitted": replay(load_rig(fitted), recs["replay"]).to_json(),
            "start (model file)": replay(load_rig(start), recs["replay"]).to_json(),
            "laminar (paper)": replay(load_rig(DEFAULT_MODEL), recs["replay"]).to_json()}
+    lam = calibrate(load_rig(DEFAULT_MODEL), recs["fit"], n_windows=n_windows)
+    rep["laminar, calibrated"] = replay(parse_rig(fitted_model_text(lam_text, lam.values)),
+                                        recs["replay"]).to_json()
     report = {"truth": {**{k: current_value(truth, k) for k in fit.values}, **TRUTH},
-              "fit": fit.to_json(), "replay": rep}
-    if laminar_fit:
-        lam = calibrate(load_rig(DEFAULT_MODEL), recs["fit"], n_windows=n_windows)
-        rep["laminar, calibrated"] = replay(parse_rig(fitted_model_text(lam_text, lam.values)),
-                                            recs["replay"]).to_json()
-        report["laminar_fit"] = lam.to_json()
+              "fit": fit.to_json(), "laminar_fit": lam.to_json(), "replay": rep}
     write_text(out / "calibrate.json", json.dumps(report, indent=2) + "\n")
     return report
 

@@ -88,7 +88,8 @@ def default_keys(rig: Rig) -> list[str]:
     against the file's 1.0 replayed at 107 % error after a fit of the valves and the damping
     alone, one with 5 N of friction at 31 %, one whose spring is 10 % larger at 49 % and one
     whose area slope is 30 % smaller at 119 % after a fit of the keys before these two; with
-    them, every variant tried within 5 %."""
+    them, every noise-free variant tried within 5 % (with 0.1 mm and 1 kPa of noise within
+    7.4 %, of which the noise alone is 3 %)."""
     keys = [f"{p.name}.restriction" if p.connection is None else
             f"{p.name}.valve_C" if "valve" in p.connection.law else f"{p.name}.length"
             for p in rig.pipes]
