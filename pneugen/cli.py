@@ -584,6 +584,9 @@ def _parser_calibrate(sub) -> None:
     p.add_argument("--keep-mass", action="store_true",
                    help="keep the model file's sprung_mass (default: identified from the "
                         "recording's first startup_time at rest, Sec. 3)")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="stop the fit after S s of IPOPT at its last iterate (default 240: "
+                        "the set-up and the standard errors take the rest of 5 minutes)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=cmd_calibrate)
 
@@ -598,7 +601,7 @@ def _parser_replay(sub) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from .calibration.fit import calibrate, check_keys, fitted_model_text
+    from .calibration.fit import calibrate, check_keys, check_time_limit, fitted_model_text
     from .calibration.recording import read_recording
     from .util import write_text
 
@@ -607,8 +610,11 @@ def cmd_calibrate(args) -> int:
     keys = None if args.fit is None else [k.strip() for k in args.fit.split(",")]
     if keys is not None:
         check_keys(rig, keys)
+    lim = {} if args.time_limit is None else {"time_limit": args.time_limit}
+    if lim:
+        check_time_limit(args.time_limit)
     rec = read_recording(args.recording, rig)
-    fit = calibrate(rig, rec, keys, keep_mass=args.keep_mass)
+    fit = calibrate(rig, rec, keys, keep_mass=args.keep_mass, **lim)
     src = Path(rig.source).read_text(encoding="utf-8")
     write_text(Path(args.out), fitted_model_text(src, fit.values))
     if args.json:
@@ -623,7 +629,7 @@ def cmd_calibrate(args) -> int:
         print(f"residual rms: x {fit.residual_rms['x']:.3g} m, p_s {fit.residual_rms['p_s']:.3g} Pa;"
               f" {fit.iterations} iterations, {fit.seconds:.1f} s -> {args.out}")
         if not fit.converged:
-            print("warning: the fit did not converge (iteration limit): the record may not "
+            print(f"warning: the fit did not converge ({fit.status}): the record may not "
                   "excite every fitted key (fewer keys, or a longer record with more switches)")
     return 0
 

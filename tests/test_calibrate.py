@@ -212,7 +212,7 @@ def test_the_default_fit_covers_a_rig_off_in_n_friction_delay_and_its_spring():
                                   "air_spring.effective_area_slope": lam})
     v = fit.values
     assert all(e is None or e > 0 for e in fit.to_json()["standard_errors"].values())
-    assert fit.converged and abs(v["polytropic_exponent"] / 1.3 - 1) < 0.05
+    assert fit.converged and fit.status == "Solve_Succeeded" and abs(v["polytropic_exponent"] / 1.3 - 1) < 0.05
     assert abs(v["air_spring.volume"] / V - 1) < 0.03
     assert abs(v["polytropic_exponent"] / v["air_spring.volume"] / (1.3 / V) - 1) < 0.03
     assert abs(v["air_spring.effective_area_slope"] / lam - 1) < 0.03
@@ -290,3 +290,20 @@ def test_a_recording_at_another_load_is_fitted_at_its_own_mass():
     assert abs(fit.values[C.MASS_KEY] / 120.75 - 1) < 0.005
     r = replay(parse_rig(C.fitted_model_text(text, fit.values)), recs[1])
     assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
+
+
+def test_a_fit_stops_at_its_time_limit_with_its_last_iterate(tmp_path):
+    """IPOPT's wall clock is bounded (default `TIME_LIMIT`, 240 s: the issue's 5 minutes of
+    fitting): past it the fit returns its last iterate, not converged, with IPOPT's status; a
+    limit outside its range is one line before any work."""
+    rig = load_rig(PHYS)
+    t, y, yd, m = excitation(1, T=3.0, n_switch=1)
+    rec = synthesize(rig, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
+    fit = C.calibrate(rig, rec, ["damping", "friction"], n_windows=1, time_limit=1.0)
+    assert not fit.converged and fit.status == "Maximum_WallTime_Exceeded"
+    assert all(np.isfinite(v) for v in fit.values.values())
+    for bad in ("0", "nan", "1e9"):
+        cp = run_cli("calibrate", "--model", PHYS, "--recording", _recording(tmp_path), "--out",
+                     tmp_path / "o.toml", "--time-limit", bad)
+        assert_one_line_error(cp, "time limit", code=2)
+        assert not (tmp_path / "o.toml").exists()

@@ -74,3 +74,62 @@ def test_a_recording_at_another_load_is_refused_before_the_fit(tmp_path):
     r = run_cli(*["calibrate", "--model", str(PHYS), "--recording", str(rec), "--out",
                   str(tmp_path / "m2.toml")])
     assert_one_line_error(r, "static pressure", code=2)
+
+
+def _write(path, header, rows, sep=","):
+    path.write_text(sep.join(header) + "\n" + "\n".join(sep.join(r) for r in rows) + "\n",
+                    encoding="utf-8")
+    return path
+
+
+def _columns(n=400, dt=1e-3):
+    t = [k * dt for k in range(n)]
+    return {"t": t, "y": [1e-3 * math.sin(k / 50) for k in range(n)],
+            "x": [5e-4 * math.sin(k / 50 - 0.3) for k in range(n)],
+            "p_s": [2.5e5 + 1e3 * math.sin(k / 50) for k in range(n)],
+            "valves": [1 if k < n // 2 else 2 for k in range(n)]}
+
+
+@pytest.mark.parametrize("stamp", ["float32", "jitter"])
+def test_time_stamps_off_the_clock_by_rounding_or_jitter_are_read_on_the_uniform_clock(tmp_path, stamp):
+    """A logger's float32 time stamps (60 s: 4 us steps) or a DAQ's 2 us jitter at 1 kHz were
+    refused as not uniform; they are read on their least-squares clock. 10 % of an interval
+    off is still refused."""
+    import numpy as np
+
+    from pneugen.calibration.recording import read_recording
+    rig, c = load_rig(PHYS), _columns()
+    t = np.array(c["t"]) + 60.0
+    off = {"float32": t.astype(np.float32).astype(float) - t,
+           "jitter": np.random.default_rng(1).uniform(-2e-6, 2e-6, len(t))}[stamp]
+    assert np.ptp(np.diff(t + off)) > 1e-6  # what the old check refused
+    names = list(c)
+    rows = [[repr(float(v)) for v in (t + off)]] + [[repr(float(v)) for v in c[k]] for k in names[1:]]
+    rec = read_recording(_write(tmp_path / "r.csv", names, list(zip(*rows))), rig)
+    assert np.allclose(rec.t, t, rtol=0, atol=np.abs(off).max()) and abs(rec.dt - 1e-3) < 1e-8
+    assert np.ptp(np.diff(rec.t)) < 1e-9
+    rows[0] = [repr(float(v)) for v in t + np.where(np.arange(len(t)) == 123, 1e-4, 0.0)]
+    r = run_cli("replay", "--model", str(PHYS), "--recording",
+                str(_write(tmp_path / "bad.csv", names, list(zip(*rows)))))
+    assert_one_line_error(r, "line 125", "off a uniform clock", code=2)
+
+
+def test_a_header_quoted_padded_reordered_or_with_more_columns_is_read(tmp_path):
+    import numpy as np
+
+    from pneugen.calibration.recording import read_recording
+    rig, c = load_rig(PHYS), _columns()
+    order = ["valves", "p_s", "T_air", "x", "y", "t"]
+    c["T_air"] = [293.15] * len(c["t"])
+    rows = list(zip(*[[repr(float(v)) for v in c[k]] for k in order]))
+    rec = read_recording(_write(tmp_path / "r.csv", [f' "{k}" ' for k in order], rows, sep=", "), rig)
+    for k in ("t", "y", "x", "p_s", "valves"):
+        assert np.allclose(getattr(rec, k), c[k], rtol=0, atol=1e-12), k
+    semi = _write(tmp_path / "s.csv", list(c), list(zip(*[[repr(float(v)) for v in c[k]] for k in c])),
+                  sep=";")
+    r = run_cli("replay", "--model", str(PHYS), "--recording", str(semi))
+    assert_one_line_error(r, "missing column", "not comma-separated", code=2)
+    c["t"][200] = c["t"][199]
+    back = _write(tmp_path / "b.csv", list(c), list(zip(*[[repr(float(v)) for v in c[k]] for k in c])))
+    assert_one_line_error(run_cli("replay", "--model", str(PHYS), "--recording", str(back)),
+                          "line 202", "does not increase", code=2)

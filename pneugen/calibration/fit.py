@@ -61,6 +61,9 @@ DELAY_KEY = "valve_delay"  # --fit key of the valve delay ([valves] delay)
 MASS_KEY = "sprung_mass"  # identified from the recording's static pressure, not fitted
 DELAY_SCALE = 0.01  # s per unit of the delay's IPOPT variable
 DELAY_MAX = 0.1  # s: the range of [valves] delay
+TIME_LIMIT = 240.0  # s of IPOPT's wall clock by default (the issue's 5 minutes of fitting, with
+# the set-up and the standard errors): past it the fit stops at its last iterate, not converged
+TIME_LIMIT_RANGE = (1.0, 86400.0)  # s: what --time-limit accepts
 
 
 def fit_keys(rig: Rig) -> list[str]:
@@ -179,8 +182,9 @@ class FitResult:
     iterations: int
     windows: int
     cpu_seconds: float = 0.0  # process CPU time (all threads): the fit's cost on a loaded machine
-    converged: bool = True  # IPOPT's convergence test passed (else: max_iter reached)
+    converged: bool = True  # IPOPT's convergence test passed (else: max_iter or the time limit)
     skipped: dict = field(default_factory=dict)  # default keys the record cannot fit: why
+    status: str = "Solve_Succeeded"  # IPOPT's return status
 
     def to_json(self) -> dict:
         se = {k: (v if math.isfinite(v) else None) for k, v in self.stderr.items()}
@@ -191,7 +195,7 @@ class FitResult:
                 "residual_rms": self.residual_rms,
                 "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
                 "iterations": self.iterations, "windows": self.windows,
-                "converged": self.converged}
+                "converged": self.converged, "status": self.status}
 
 
 def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float,
@@ -504,10 +508,20 @@ def _bounds(nx_nodes: int, eta: tuple[np.ndarray, np.ndarray], delay: tuple[floa
     return np.vstack([lo, hi])
 
 
+def check_time_limit(time_limit: float) -> None:
+    """A time limit within TIME_LIMIT_RANGE, else one line (before any work)."""
+    lo, hi = TIME_LIMIT_RANGE
+    if not (isinstance(time_limit, (int, float)) and lo <= time_limit <= hi):
+        raise PneugenError(f"time limit {time_limit!r}: must be {lo:g} to {hi:g} s")
+
+
 def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows: int = 6,
-              max_iter: int = 40, keep_mass: bool = False) -> FitResult:
+              max_iter: int = 40, keep_mass: bool = False,
+              time_limit: float = TIME_LIMIT) -> FitResult:
     """Fit `keys` (default `default_keys`) of `rig` to the recording (module doc), at the
-    sprung mass identified from its start (`identified_mass`; keep_mass: the model file's)."""
+    sprung mass identified from its start (`identified_mass`; keep_mass: the model file's);
+    IPOPT stops after max_iter iterations or time_limit s, at its last iterate."""
+    check_time_limit(time_limit)
     t0, c0 = time.perf_counter(), time.process_time()
     given = keys is not None
     keys = list(keys or default_keys(rig))
@@ -531,6 +545,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     nlp, hess, nn = _nlp(Phi, pr, len(pkeys), delay)
     opts = {"hess_lag": hess, "print_time": False,
             "ipopt": {"print_level": 0, "max_iter": max_iter, "tol": 1e-6,
+                      "max_wall_time": float(time_limit),
                       "hessian_constant": "yes", "sb": "yes"}}
     S = ca.nlpsol("calibrate", "ipopt", nlp, opts)
     nz = pr.nx * nn
@@ -561,7 +576,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
                      corr[np.ix_(perm, perm)], res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
                      len(pr.node_samples) - len(pr.starts), time.process_time() - c0,
-                     bool(S.stats()["success"]), skipped)
+                     bool(S.stats()["success"]), skipped, str(S.stats()["return_status"]))
 
 
 STATIC_TOLERANCE = 0.5  # relative: the recording's mean p_s against the model's static pressure

@@ -1,6 +1,7 @@
 """Rig recordings for calibration and replay: CSV `t,y,x,p_s,valves`, and synthetic ones.
 
-Columns (SI): t (s, uniform), y (base displacement, m), x (sprung mass from its static position,
+Columns (SI, in any order, more allowed; names may be quoted or padded): t (s, uniform: every
+stamp within JITTER_MAX of an interval of its least-squares clock, which is what is used), y (base displacement, m), x (sprung mass from its static position,
 m), p_s (air-spring gauge pressure, Pa), valves (integer bitmask of the OPEN pipes, bit 0 = the
 model file's first pipe). A bad file is one line (SignalError, exit 2). What a rig can have
 recorded, checked on every value: a sample interval of DT_MIN-DT_MAX s (100 Hz-100 kHz: the
@@ -35,6 +36,7 @@ BOARD_COLUMNS = ("t", "x", "p_s", "valves")  # what the board measures (no base 
 MAX_RECORDING_BYTES = 256 * 2**20
 DT_MIN, DT_MAX = 1e-5, 1e-2  # s: the sample intervals a recording may have
 Y_MAX = 1.0  # m: the largest base displacement a recording may have
+JITTER_MAX = 0.05  # of a sample interval: a time stamp's largest distance from the uniform clock
 
 
 @dataclass(frozen=True)
@@ -92,11 +94,14 @@ def read_columns(path: str | Path, rig: Rig, columns=COLUMNS) -> dict:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise SignalError(f"{path}: not a UTF-8 text file") from None
-    header = text.split("\n", 1)[0].strip().split(",")
+    first = text.split("\n", 1)[0].strip()
+    header = [h.strip().strip("\"'").strip() for h in first.split(",")]
     missing = [c for c in columns if c not in header]
     if missing:
+        sep = next((f" (the header is not comma-separated: {d!r})" for d in (";", "\t")
+                    if len(header) == 1 and d in first), "")
         raise SignalError(f"{path}: missing column(s) {', '.join(missing)} (need "
-                          f"{','.join(columns)})")
+                          f"{','.join(columns)}){sep}")
     try:
         data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
     except ValueError as e:
@@ -131,11 +136,29 @@ def _in_range(path, cols: dict, rig: Rig) -> None:
                               f"outside {what}")
 
 
+def _clock(path, t: np.ndarray) -> np.ndarray:
+    """The uniform sample clock of column t: its least-squares line t0 + k dt, where every time
+    stamp is within JITTER_MAX of an interval of it (a logger's rounding, float32 stamps, a
+    DAQ's timestamp jitter); else one line."""
+    if np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0)) + 1
+        raise SignalError(f"{path}: line {k + 2}: t = {t[k]:g} s does not increase (the previous "
+                          f"is {t[k - 1]:g} s)")
+    k = np.arange(len(t), dtype=float)
+    dt, t0 = np.polyfit(k, t - t[0], 1)
+    dev = np.abs(t - t[0] - t0 - dt * k)
+    if dev.max() > JITTER_MAX * dt:
+        i = int(np.argmax(dev))
+        raise SignalError(f"{path}: line {i + 2}: t = {t[i]:g} s is {dev[i] / dt:.2g} sample "
+                          f"intervals off a uniform clock of {dt:g} s (at most {JITTER_MAX:g}): "
+                          f"column t must be uniformly sampled")
+    return t[0] + t0 + dt * k
+
+
 def _checked(path, cols: dict, n_pipes: int) -> dict:
-    t, mask = cols["t"], cols["valves"]
+    mask = cols["valves"]
+    t = _clock(path, cols["t"])
     dt = np.diff(t)
-    if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * max(dt.mean(), 1e-12) + 1e-9:
-        raise SignalError(f"{path}: column t must be uniformly sampled and increasing")
     if not DT_MIN <= dt.mean() <= DT_MAX:
         raise SignalError(f"{path}: sample interval {dt.mean():g} s: must be {DT_MIN:g} to "
                           f"{DT_MAX:g} s (100 Hz to 100 kHz)")
@@ -143,7 +166,7 @@ def _checked(path, cols: dict, n_pipes: int) -> dict:
         k = int(np.argmax((mask != np.round(mask)) | (mask < 0) | (mask >= 2**n_pipes)))
         raise SignalError(f"{path}: line {k + 2}: valves = {mask[k]:g} at t = {t[k]:g} s: must "
                           f"be an integer bitmask of the {n_pipes} pipes (0..{2**n_pipes - 1})")
-    return {**cols, "valves": mask.astype(int)}
+    return {**cols, "t": t, "valves": mask.astype(int)}
 
 
 def write_recording(path: str | Path, rec: Recording) -> Path:
