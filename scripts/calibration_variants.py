@@ -40,6 +40,14 @@ VARIANTS = {  # name: (keys set in the truth besides TRUTH, an edit of the truth
     "spring volume +10 %": ({}, lambda s: s.replace("volume = 0.55e-3", "volume = 0.605e-3")),
     "area slope -30 %": ({}, lambda s: s.replace("effective_area_slope = -9.0e-2",
                                                  "effective_area_slope = -6.3e-2")),
+    # structure the fitted keys do not have: a valve that opens over 10 ms after its delay, a
+    # wide line 30 % longer with sharper entry and exit losses, warmer air (the choked flow)
+    "valve travel 10 ms": ({}, lambda s: s.replace("travel = 0.0 ", "travel = 0.010 ")),
+    "wide +30 %, K 1 / 1.5": ({}, lambda s: s.replace("length = 0.555", "length = 0.7215")
+                                 .replace("K_in = 0.5", "K_in = 1.0").replace("K_out = 1.0",
+                                                                            "K_out = 1.5")),
+    "air at 313 K": ({}, lambda s: s.replace("air_viscosity = 1.81e-5",
+                                             "air_viscosity = 1.81e-5\ntemperature = 313.15")),
     "noise 0.1 mm, 1 kPa": ({}, None, (1e-4, 1000.0)),
     "all + noise 0.1 mm, 1 kPa": ({"polytropic_exponent": 1.3, "friction": 5.0,
                                    "valve_delay": 0.015}, None, (1e-4, 1000.0)),

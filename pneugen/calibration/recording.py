@@ -176,17 +176,30 @@ def write_recording(path: str | Path, rec: Recording) -> Path:
     return write_text(Path(path), "\n".join(lines) + "\n")
 
 
+def travelled(w: np.ndarray, dt: float, travel: float) -> np.ndarray:
+    """Openings that move toward `w` by at most dt / travel per sample (a valve's travel after
+    its delay, as the loop's plant moves it: `sim.harness`); travel 0: w itself."""
+    if travel <= 0:
+        return w
+    out, rate = np.array(w, float), min(1.0, dt / travel)
+    for k in range(1, len(out)):
+        out[k] = out[k - 1] + np.clip(w[k] - out[k - 1], -rate, rate)
+    return out
+
+
 def synthesize(rig: Rig, t: np.ndarray, y: np.ndarray, yd: np.ndarray, valves: np.ndarray,
                noise_x: float = 0.0, noise_p: float = 0.0, seed: int = 0,
                delay: float | None = None, substeps: int = 1) -> Recording:
     """A recording of `rig` (the fixed-step plant, `sim.plant`, `substeps` SDIRK3 steps per
     sample) from rest, with white noise of the given standard deviations on x (m) and p_s (Pa);
-    the valves act `delay` s after the recorded mask (default the rig's [valves] delay)."""
+    the valves act `delay` s after the recorded mask (default the rig's [valves] delay) and
+    move over the rig's [valves] travel (`travelled`)."""
     if not rig.physical:
         raise ValueError("synthesize needs a physical-form rig (flow != laminar on a pipe)")
     dt = float(t[1] - t[0])
     delay = rig.file.valves.delay if delay is None else delay
-    xi = simulate_fixed(plant(rig, dt, substeps), y, yd, delayed_openings(rig, valves, dt, delay))
+    w = travelled(delayed_openings(rig, valves, dt, delay), dt, rig.file.valves.travel)
+    xi = simulate_fixed(plant(rig, dt, substeps), y, yd, w)
     rng = np.random.default_rng(seed)
     x = xi[:, 0] + noise_x * rng.standard_normal(len(t))
     p = xi[:, 2] - rig.file.rig.atmospheric_pressure + noise_p * rng.standard_normal(len(t))

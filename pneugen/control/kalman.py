@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
 
 # state scaling: x (m), v (m/s), p_s (Pa), p_r (Pa) -> mm, cm/s, kPa, kPa; w, y (m) -> mm
 SCALE = np.array([1e-3, 1e-2, 1e3, 1e3])
@@ -93,3 +94,40 @@ def propagate(F, P, Q=None):
             out[i, j] = acc
             out[j, i] = acc
     return out
+
+
+def riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The steady prior covariance P of the Kalman filter of x' = F x + w (cov Q), z = H x + v
+    (cov R): P = F P F^T - F P H^T (H P H^T + R)^-1 H P F^T + Q, symmetric. SciPy's solver
+    first; where it fails (at a range's end, e.g. a 10 ml reservoir: a pressure mode of
+    -3.6e5 1/s next to 20 rad/s and marginal modes, a pencil too ill-conditioned for it) the
+    structure-preserving doubling algorithm (Chu, Fan, Lin & Wang 2004), which converges
+    quadratically from any stabilisable, detectable pair."""
+    Q = 0.5 * (Q + Q.T)
+    try:
+        P = sla.solve_discrete_are(F.T, H.T, Q, R)
+        if np.all(np.isfinite(P)):
+            return 0.5 * (P + P.T)
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    return _doubling(F, H, Q, R)
+
+
+def _doubling(F, H, Q, R, iterations: int = 100) -> np.ndarray:
+    """SDA for the filter's Riccati equation (`riccati`): A_0 = F^T, G_0 = H^T R^-1 H,
+    X_0 = Q; X_k -> P. Raises LinAlgError when it does not converge."""
+    n = F.shape[0]
+    A, G, X = F.T.copy(), H.T @ np.linalg.solve(R, H), Q.copy()
+    I = np.eye(n)
+    for _ in range(iterations):
+        W = I + G @ X
+        WA, WG = np.linalg.solve(W, A), np.linalg.solve(W, G)
+        X_new = X + A.T @ X @ WA
+        A, G = A @ WA, G + A @ WG @ A.T
+        X_new = 0.5 * (X_new + X_new.T)
+        if not np.all(np.isfinite(X_new)):
+            break
+        if np.linalg.norm(X_new - X, 1) <= 1e-13 * max(np.linalg.norm(X_new, 1), 1e-300):
+            return X_new
+        X = X_new
+    raise np.linalg.LinAlgError("the filter's Riccati equation has no finite steady solution")

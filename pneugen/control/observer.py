@@ -55,7 +55,7 @@ from ..model.rigfile import Rig
 from typing import NamedTuple
 
 from .kalman import (P0, SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
-                     propagate, steady_update)
+                     propagate, riccati, steady_update)
 from ..model.describing import line_laws
 from . import schedule as SC
 from .select import _sel_mat
@@ -125,16 +125,30 @@ def augmented(rig: Rig, C_r: float) -> np.ndarray:
     return Aa
 
 
+VAN_LOAN_MAX = 20.0  # ||Aa||_1 dt above which van_loan halves its step (a stiff line)
+
+
 def van_loan(Aa: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Ad, Qd) of d/dt z = Aa z + white noise of intensity Qc, sampled every dt."""
+    """(Ad, Qd) of d/dt z = Aa z + white noise of intensity Qc, sampled every dt (Van Loan's
+    block exponential). Its block holds e^(-Aa dt), which overflows for a stiff line (a
+    laminar C_r of 1e-2: a pressure mode of -6.5e6 1/s); past VAN_LOAN_MAX it is taken at
+    h = dt / 2^m with ||Aa|| h <= 1 and doubled m times, Ad(2h) = Ad(h)^2, Qd(2h) = Qd(h) +
+    Ad(h) Qd(h) Ad(h)^T (exact)."""
+    nrm = float(np.linalg.norm(Aa, 1)) * dt
+    m = int(math.ceil(math.log2(nrm))) if nrm > VAN_LOAN_MAX else 0
+    h = dt / 2**m
     n = Aa.shape[0]
     M = np.zeros((2 * n, 2 * n))
     M[:n, :n] = -Aa
     M[:n, n:] = Qc
     M[n:, n:] = Aa.T
-    E = sla.expm(M * dt)
+    E = sla.expm(M * h)
     Ad = E[n:, n:].T
-    return Ad, Ad @ E[:n, n:]
+    Qd = Ad @ E[:n, n:]
+    for _ in range(m):
+        Qd = Qd + Ad @ Qd @ Ad.T
+        Ad = Ad @ Ad
+    return Ad, Qd
 
 
 def _line_laws(rig: Rig, restrictions, cfg: EstimatorConfig) -> tuple | None:
@@ -219,8 +233,7 @@ def steady_filter(d: ObserverDesign, k: int):
     H[0, 0] = H[1, 2] = 1.0
     Ad = d.Ad[k] * math.exp(-DESIGN_SHIFT * d.dt)
     R = np.diag(d.Rm)
-    P = sla.solve_discrete_are(Ad.T, H.T, d.Qd[k], R)
-    P = 0.5 * (P + P.T)
+    P = riccati(Ad, H, d.Qd[k], R)
     S = H @ P @ H.T + R
     K = P @ H.T @ np.linalg.inv(S)
     Pu = (np.eye(NZO) - K @ H) @ P

@@ -59,7 +59,7 @@ from ..config.controller import ControllerConfig
 from ..model.describing import line_laws
 from . import schedule as SC
 from .kalman import (P0, SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
-                     propagate, steady_update)
+                     propagate, riccati, steady_update)
 from .observer import design as observer_design
 from .select import _blend, _num, _sel, _sel_mat, applied_config
 from .switching import SwitchingController
@@ -450,8 +450,6 @@ def steady_filter(d: TransientDesign, k: int, omega: float):
     move, so the unshifted steady state overstates it, and with it the gain and the
     significance floor, compared to the filter in operation (moves seconds apart); with the
     shift the law matches the propagated one (docs/laws.md)."""
-    import scipy.linalg as sla
-
     th = omega * d.dt
     R = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]])
     Pi = np.array(pi_matrix(d.polys[k], omega, d.row_scale))
@@ -459,8 +457,7 @@ def steady_filter(d: TransientDesign, k: int, omega: float):
     H = np.zeros((2, NZ))
     H[0, 0] = H[1, 2] = 1.0
     Rm = np.diag(d.Rm)
-    P = sla.solve_discrete_are(F.T * math.exp(-STEADY_SHIFT * d.dt), H.T, np.diag(d.Qd), Rm)
-    P = 0.5 * (P + P.T)
+    P = riccati(F * math.exp(-STEADY_SHIFT * d.dt), H, np.diag(d.Qd), Rm)
     S = H @ P @ H.T + Rm
     K = P @ H.T @ np.linalg.inv(S)
     Pu = (np.eye(NZ) - K @ H) @ P
