@@ -8,7 +8,6 @@ exit status, never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -17,7 +16,7 @@ import warnings
 from pathlib import Path
 
 from .errors import PneugenError, SignalError
-from .util import check_folder, check_output
+from .util import check_folder, check_output, dumps
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -72,7 +71,7 @@ def cmd_formulas(args) -> int:
 
     f = formulas(_load(args))
     if args.json:
-        print(json.dumps(f.to_dict(), indent=2))
+        print(dumps(f.to_dict(), indent=2))
     else:
         print(format_text(f))
     return 0
@@ -103,7 +102,7 @@ def cmd_verify_model(args) -> int:
     rows = small_signal_table(rig, amplitude=args.amplitude)
     worst = max(abs(r.rel_error) for r in rows)
     if args.json:
-        print(json.dumps({
+        print(dumps({
             "derivation_seconds": d.seconds, "load_seconds": time.perf_counter() - t0,
             "max_rel_error": worst,
             "rows": [{"pipe": r.pipe, "f_hz": r.f_hz, "amplitude": r.amplitude,
@@ -296,7 +295,7 @@ def cmd_simulate(args) -> int:
     if args.json:
         from .sim.run import summary_json
 
-        print(json.dumps(summary_json(run), indent=2))
+        print(dumps(summary_json(run), indent=2))
     else:
         print(format_table(run))
         dur = float(run.excitation.t[-1])
@@ -325,7 +324,7 @@ def cmd_bench_codegen(args) -> int:
 
     res = run(_load(args), check_folder(args.out))
     if args.json:
-        print(json.dumps({k: v for k, v in res.items() if k != "text"}, indent=1, default=str))
+        print(dumps({k: v for k, v in res.items() if k != "text"}, indent=1, default=str))
     else:
         print("\n\n".join(res["text"]))
         print(f"wrote {Path(args.out) / 'codegen.md'}")
@@ -349,7 +348,7 @@ def cmd_bench_physical(args) -> int:
     laminar = load_rig(args.laminar or ROOT / "models" / "nieto2011.toml")
     res = run(physical, laminar, check_folder(args.out), cycles=args.cycles, periods=args.periods)
     if args.json:
-        print(json.dumps({k: v for k, v in res.items() if k != "text"}, indent=1, default=str))
+        print(dumps({k: v for k, v in res.items() if k != "text"}, indent=1, default=str))
     else:
         print("\n\n".join(res["text"]))
         print("wrote " + ", ".join(res["paths"]))
@@ -381,7 +380,7 @@ def cmd_bench_longrun(args) -> int:
                                f"{r['probe_float_double_rel_p99']:.2e}, non-finite {r['nonfinite']}",
                                flush=True)))
     if args.json:
-        print(json.dumps(res, indent=1))
+        print(dumps(res, indent=1))
     else:
         print(format_result(res))
     return 0 if res["pass"] else 1
@@ -447,7 +446,7 @@ def cmd_pil(args) -> int:
                   "transport": "semihosting on named pipes, lock-step",
                   "instruction_count": "QEMU -icount shift=0, TIM2 (exact instructions)"}
     if args.json:
-        print(json.dumps(out, indent=2))
+        print(dumps(out, indent=2))
     else:
         m = out["modes"]["adaptive"]
         print(f"PIL {sc.name}: {len(ex.t)} samples in {pr.seconds:.1f} s "
@@ -618,7 +617,7 @@ def cmd_calibrate(args) -> int:
     src = Path(rig.source).read_text(encoding="utf-8")
     write_text(Path(args.out), fitted_model_text(src, fit.values))
     if args.json:
-        print(json.dumps(fit.to_json(), indent=2))
+        print(dumps(fit.to_json(), indent=2))
     else:
         for k, v in fit.values.items():
             se = fit.stderr[k]
@@ -647,7 +646,7 @@ def cmd_replay(args) -> int:
         _replay_plot(rec, r, args.plot)
     d = r.to_json()
     if args.json:
-        print(json.dumps(d, indent=2))
+        print(dumps(d, indent=2))
     else:
         print(f"x: rms {d['rms_x']:.3g} m, error {d['rms_error_x']:.3g} m "
               f"({100 * d['relative_error_x']:.1f} %); p_s: error {d['rms_error_p_s']:.3g} Pa "

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import stat
 import tempfile
 from pathlib import Path
 from typing import Callable
+
+import numpy as np
 
 from .errors import PneugenError
 
@@ -91,8 +94,31 @@ def check_folder(path: str | Path, what: str = "--out") -> Path:
     return p
 
 
+def strict(obj):
+    """obj with every non-finite number as None (JSON null) and NumPy scalars and arrays as
+    Python's: what `dumps` writes (strict JSON has no NaN or Infinity)."""
+    if isinstance(obj, dict):
+        return {k: strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return strict(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def dumps(obj, **kw) -> str:
+    """json.dumps of `strict(obj)`: every JSON the command line writes parses in any reader."""
+    return json.dumps(strict(obj), allow_nan=False, **kw)
+
+
 def write_json(path: Path, obj, indent: int = 2, **kw) -> Path:
-    return atomic_write(path, lambda fh: fh.write(json.dumps(obj, indent=indent, **kw) + "\n"),
+    return atomic_write(path, lambda fh: fh.write(dumps(obj, indent=indent, **kw) + "\n"),
                         text=True)
 
 

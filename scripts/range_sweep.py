@@ -5,7 +5,7 @@
 A value inside a key's documented range (docs/model-file.md) must be accepted, or refused in one
 line where it contradicts another key (exit 2, e.g. a height range that excludes z0): never an
 internal error, a traceback or a hang. Each case edits one key of a model file to its range's
-end (an open end nudged inside it) and runs `pneugen formulas` and a 2 s `pneugen simulate` of
+end (an open end nudged inside it), or a scenario key (`scenario_cases`), and runs `pneugen formulas` and a 2 s `pneugen simulate` of
 the adaptive mode and C_r,opt. Prints one row per model file (tried, ran, refused in one line,
 anything else) and every case that was neither.
 """
@@ -108,11 +108,51 @@ def cases(models: list[Path]):
                         edited(text, table, key, v, nth)
 
 
+HARMONIC = '[excitation]\nkind = "harmonic"\n{x}[[excitation.segment]]\n{s}\n[loop]\n{l}\n'
+CHIRP = '[excitation]\nkind = "chirp"\n{x}\n[loop]\n{l}\n'
+ROAD = '[excitation]\nkind = "road"\nroad_class = "C"\n{x}\n[loop]\n{l}\n'
+SEG = {"duration": 2.0, "amplitude": 1e-3, "frequency": 2.0}
+CHIRP_KEYS = {"amplitude": 1e-3, "f_start": 1.0, "f_end": 5.0, "duration": 2.0, "phase": 0.0}
+ROAD_KEYS = {"speed": 10.0, "duration": 2.0, "f_low": 0.5, "f_high": 20.0}
+
+
+def _toml(d: dict) -> str:
+    return "\n".join(f"{k} = {v!r}" for k, v in d.items())
+
+
+def scenario_cases() -> list[tuple[str, str]]:
+    """(label, scenario text): each scenario key at its range's ends (a duration only at its
+    low end: MAX_DURATION's hour is a run time, not a numerical edge)."""
+    out = []
+    def add(label, kind, x=None, s=None, l=None):
+        tpl = {"harmonic": HARMONIC, "chirp": CHIRP, "road": ROAD}[kind]
+        out.append((label, tpl.format(x=_toml(x or {}) + ("\n" if x else ""),
+                                      s=_toml(s or SEG), l=_toml(l or {}))))
+    for k, v in [("duration", 1e-3), ("amplitude", 1e-7), ("amplitude", 0.1),
+                 ("frequency", 0.01), ("frequency", 100.0), ("frequency", "f_tr*0.05"),
+                 ("frequency", "f_tr*20"), ("frequency", "peak:wide*20")]:
+        add(f"segment.{k} = {v}", "harmonic", s={**SEG, k: v})
+    for k, v in [("noise_variance", 1e-4), ("seed", 2**32 - 1)]:
+        add(f"excitation.{k} = {v}", "harmonic", x={k: v})
+    for k, v in [("amplitude", 1e-7), ("amplitude", 0.1), ("f_start", 0.01), ("f_start", 100.0),
+                 ("f_end", 0.01), ("f_end", 100.0), ("duration", 1e-3), ("phase", -100.0),
+                 ("phase", 100.0)]:
+        add(f"chirp.{k} = {v}", "chirp", x={**CHIRP_KEYS, k: v})
+    for k, v in [("speed", 0.1), ("speed", 100.0), ("f_low", 0.01), ("f_high", 100.0),
+                 ("duration", 1e-3)]:
+        add(f"road.{k} = {v}", "road", x={**ROAD_KEYS, k: v})
+    for k, v in [("settle_time", 0.0), ("settle_time", 3600.0), ("sample_rate", 50.0),
+                 ("sample_rate", 50000.0), ("plant_valve_delay", 0.0),
+                 ("plant_valve_delay", 0.1), ("measured", "excitation")]:
+        add(f"loop.{k} = {v}", "harmonic", l={k: v})
+    return out
+
+
 def run_case(case, tmp: Path) -> tuple[str, str, str]:
-    model, label, text = case
+    model, label, text = case[:3]
     d = Path(tempfile.mkdtemp(dir=tmp))
     (d / "m.toml").write_text(text)
-    (d / "s.toml").write_text(SCENARIO)
+    (d / "s.toml").write_text(case[3] if len(case) > 3 else SCENARIO)
     env = {**os.environ, "PNEUGEN_DEBUG": ""}
     for cmd in (["formulas", "--model", "m.toml"],
                 ["simulate", "--model", "m.toml", "--scenario", "s.toml", "--json",
@@ -140,8 +180,9 @@ def main() -> int:
     models = [Path(m) for m in (a.model or [ROOT / "models" / "nieto2011.toml",
                                             ROOT / "models" / "nieto2011_physical.toml"])]
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(a.jobs) as ex:
-        res = list(ex.map(lambda c: run_case(c, Path(tmp)),
-                          [c for c in cases(models) if a.only in c[1]]))
+        todo = list(cases(models)) + [(m.name, "scenario " + lbl, m.read_text(), sc)
+                                      for m in models for lbl, sc in scenario_cases()]
+        res = list(ex.map(lambda c: run_case(c, Path(tmp)), [c for c in todo if a.only in c[1]]))
     if a.json:
         print(json.dumps(res, indent=1))
     for m in models:

@@ -1,6 +1,8 @@
 """A model-file value at an end of its documented range runs (scripts/range_sweep.py sweeps every
 key): the four that reached internal errors, and the numerics that now carry them."""
 
+import json
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -8,7 +10,7 @@ import scipy.linalg as sla
 from pneugen.control import kalman, observer
 from pneugen.model.rigfile import load_rig
 
-from .helpers import MODEL, run_cli
+from .helpers import MODEL, assert_one_line_error, run_cli
 
 SCENARIO = ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration = 2.0\n'
             'amplitude = 1e-3\nfrequency = 2.0\n')
@@ -50,3 +52,27 @@ def test_van_loan_by_doubling_equals_the_direct_exponential(monkeypatch):
     monkeypatch.setattr(observer, "VAN_LOAN_MAX", 0.5)
     Ad2, Qd2 = observer.van_loan(Aa, Qc, 1e-3)
     assert np.abs(Ad2 - Ad).max() < 1e-12 and np.abs(Qd2 - Qd).max() < 1e-12 * np.abs(Qd).max()
+
+
+def test_a_scenario_of_one_sample_is_one_line_and_a_run_stopped_at_once_reports(tmp_path):
+    """A 1 ms scenario (one sample at 1 kHz: an IndexError in the summary before) is refused;
+    a road from 0.01 Hz on the physical plant (hundreds of mm at its low end: the run stops at
+    its first sample; CasADi's map of 0 samples failed before) reports the stop."""
+    one = tmp_path / "one.toml"
+    one.write_text(SCENARIO.replace("duration = 2.0", "duration = 0.001"))
+    cp = run_cli("simulate", "--model", MODEL, "--scenario", one, "--json")
+    assert_one_line_error(cp, "lasts 1 sample(s)", "at least 10", code=2)
+    road = tmp_path / "road.toml"
+    road.write_text('[excitation]\nkind = "road"\nroad_class = "C"\nspeed = 10.0\n'
+                    'duration = 2.0\nf_low = 0.01\n')
+    cp = run_cli("simulate", "--model", MODEL.parent / "nieto2011_physical.toml", "--scenario",
+                 road, "--json", "--modes", "adaptive")
+    assert cp.returncode == 0, cp.stderr
+    assert "adaptive" in json.loads(cp.stdout)["modes"]
+
+
+def test_json_output_is_strict_json_a_stopped_runs_rms_is_null():
+    from pneugen.util import dumps
+    s = dumps({"a": float("nan"), "b": [np.float32(1.5), np.inf], "c": np.arange(2),
+               "d": np.bool_(True)})
+    assert json.loads(s) == {"a": None, "b": [1.5, None], "c": [0, 1], "d": True}

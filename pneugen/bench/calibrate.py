@@ -14,7 +14,6 @@ reads as a lower narrow valve_C to the fit).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ from ..calibration.fit import calibrate, current_value, fitted_model_text
 from ..calibration.recording import read_recording, synthesize, write_recording
 from ..calibration.replay import replay
 from ..model.rigfile import DEFAULT_MODEL, load_rig, parse_rig
-from ..util import write_text
+from ..util import dumps, write_text
 
 PHYSICAL = DEFAULT_MODEL.parent / "nieto2011_physical.toml"
 INERTIVE_SUBSTEPS = 4  # SDIRK3 steps per sample of an inertive truth's recordings
@@ -72,7 +71,7 @@ def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = Fa
                                 substeps=sub)
         write_recording(path, recs[name])
     fit = calibrate(load_rig(start), recs["fit"], n_windows=n_windows)
-    print(json.dumps(fit.to_json()), flush=True)
+    print(dumps(fit.to_json()), flush=True)
     fitted = out / "fitted.toml"
     write_text(fitted, fitted_model_text(text, fit.values))
     # the paper's laminar law (Eq. 2) calibrated the same way: what the physical lines buy
@@ -85,7 +84,7 @@ def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = Fa
                                         recs["replay"]).to_json()
     report = {"truth": {**{k: current_value(truth, k) for k in fit.values}, **TRUTH},
               "fit": fit.to_json(), "laminar_fit": lam.to_json(), "replay": rep}
-    write_text(out / "calibrate.json", json.dumps(report, indent=2) + "\n")
+    write_text(out / "calibrate.json", dumps(report, indent=2) + "\n")
     return report
 
 

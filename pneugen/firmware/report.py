@@ -22,7 +22,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import re
 import tempfile
 from pathlib import Path
@@ -37,6 +36,7 @@ from ..model.rigfile import Rig
 from ..toolchain import GENERATED, SCENARIOS, run, tool
 from ..sim.excitation import build_excitation
 from ..sim.scenario import load_scenario
+from ..util import dumps
 from .build import BUILD, build_image
 from .pil import run_pil
 
@@ -269,4 +269,4 @@ def format_report(rep: dict) -> str:
 
 
 def to_json(rep: dict) -> str:
-    return json.dumps(rep, indent=1, default=str)
+    return dumps(rep, indent=1, default=str)

@@ -70,6 +70,9 @@ def road_profile(road_class: str, speed: float, duration: float, f_low: float, f
     return z.real, zd.real
 
 
+MIN_SAMPLES = 10  # a run's fewest samples (a rate, a switch and a summary need more than one)
+
+
 def build_excitation(sc: Scenario, rig: Rig, fs: float) -> ExcitationSeries:
     want = sc.file.loop.sample_rate
     if want and abs(want - fs) > 1e-9 * fs:
@@ -118,5 +121,8 @@ def _build_excitation(sc: Scenario, rig: Rig, fs: float) -> ExcitationSeries:
         f_true = np.full_like(t, np.nan)
         _check_rate(np.array([e.f_high]), fs, f"{src}: [excitation] f_high")
     _check_rate(f_true, fs, f"{src}: [excitation]")
+    if len(t) < MIN_SAMPLES:
+        raise ModelFileError(f"{src}: [excitation] lasts {len(t)} sample(s) at {fs:g} Hz: a "
+                             f"scenario needs at least {MIN_SAMPLES} ({MIN_SAMPLES / fs:g} s)")
     noise = SG.noise(len(t), e.noise_variance, rng)
     return ExcitationSeries(t, y, yd, f_true, noise, steps)

@@ -200,6 +200,8 @@ def _flows_native(rig: Rig) -> ca.Function | None:
 def open_pipe_mass_flow(rig: Rig, xi: np.ndarray, pipe: np.ndarray) -> np.ndarray:
     """|mdot| (kg/s) through the open pipe per sample of a physical rig (0 where pipe < 0);
     an inertive pipe's is its state (the column's flow), the others' their law's."""
+    if len(xi) == 0:  # a run stopped at its first sample
+        return np.zeros(0)
     f = _flows_function(rig)
     if len(xi) * f.n_instructions() >= NATIVE_MIN_WORK / 4:  # compiles in ~3 s (the step ~7)
         f = _flows_native(rig) or f
