@@ -19,6 +19,8 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = (ROOT / "models" / "nieto2011.toml").read_text()
 TIMEOUT = 300
@@ -99,12 +101,26 @@ def recording(dt=1e-3, n=1500, y=1e-3, x=5e-4, p=1e3, p0=2.5e5, valves="1") -> s
         f"{valves if k < n // 2 else 2}\n" for k in range(n))
 
 
+def stamped(offset: float = 60.0, back: int | None = None) -> str:
+    """`recording()` with its time stamps moved by `offset` s and rounded to float32 (a
+    logger's), or with stamp `back` repeated (a clock that went back)."""
+    rows = recording().splitlines()
+    out = [rows[0]]
+    for k, r in enumerate(rows[1:]):
+        t, rest = r.split(",", 1)
+        t = float(np.float32(float(t) + offset)) if back is None else float(t) - 1e-3 * (k == back)
+        out.append(f"{t!r},{rest}")
+    return "\n".join(out) + "\n"
+
+
 RECORDINGS = [
     ("x beyond the LVDT", recording(x=1.0)), ("y 1e300", recording(y=1e300)),
     ("p_s below vacuum", recording(p0=-5e5)), ("p_s beyond the sensor", recording(p0=1e8)),
     ("1 s samples", recording(dt=1.0, n=40)), ("1 ns samples", recording(dt=1e-9)),
     ("x constant", recording(x=0.0)), ("valves 1.5", recording(valves="1.5")),
     ("spreadsheet BOM (must replay)", "\ufeff" + recording()),
+    ("float32 time stamps at 60 s (must replay)", stamped()),
+    ("a time stamp repeated", stamped(0.0, back=700)), ("semicolons", recording().replace(",", ";")),
 ]
 
 
@@ -150,7 +166,8 @@ def cases(tmp: Path) -> list[tuple[str, str, list[str], str]]:
             ("--fit a pipe never opened", recording().replace(",2\n", ",1\n"), ["--fit", "wide.valve_C"]),
             ("another load (p_s 0 gauge)", recording(p0=0.0), []),
             ("not at rest at its start (must fit at the file's mass)", recording(p=2e4),
-             ["--fit", "damping"])]):
+             ["--fit", "damping"]),
+            ("--time-limit nan", recording(), ["--time-limit", "nan"])]):
         out.append(("recordings", label, ["calibrate", "--model", PHYSICAL, "--recording",
                                           write(f"rc{i}.csv", text), "--out", tmp / f"cal{i}.toml", *more],
                     "accept" if "must" in label else "refuse"))

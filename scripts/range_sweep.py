@@ -6,7 +6,8 @@ A value inside a key's documented range (docs/model-file.md) must be accepted, o
 line where it contradicts another key (exit 2, e.g. a height range that excludes z0): never an
 internal error, a traceback or a hang. Each case edits one key of a model file to its range's
 end (an open end nudged inside it), or a scenario key (`scenario_cases`), and runs `pneugen formulas` and a 2 s `pneugen simulate` of
-the adaptive mode and C_r,opt. Prints one row per model file (tried, ran, refused in one line,
+the adaptive mode and C_r,opt (--sil: and the adaptive mode on the generated float C, its rms
+within SIL_RATIO of Python's). Prints one row per model file (tried, ran, refused in one line,
 anything else) and every case that was neither.
 """
 
@@ -15,7 +16,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import re
 import subprocess
@@ -154,9 +154,13 @@ def run_case(case, tmp: Path) -> tuple[str, str, str]:
     (d / "m.toml").write_text(text)
     (d / "s.toml").write_text(case[3] if len(case) > 3 else SCENARIO)
     env = {**os.environ, "PNEUGEN_DEBUG": ""}
-    for cmd in (["formulas", "--model", "m.toml"],
-                ["simulate", "--model", "m.toml", "--scenario", "s.toml", "--json",
-                 "--modes", "adaptive,passive:optimal"]):
+    sim = ["simulate", "--model", "m.toml", "--scenario", "s.toml", "--json"]
+    out = {}
+    for name, cmd in (("formulas", ["formulas", "--model", "m.toml"]),
+                      ("python", sim + ["--modes", "adaptive,passive:optimal"]),
+                      ("c", sim + ["--modes", "adaptive", "--controller", "c"])):
+        if name == "c" and not SIL:
+            break
         try:
             cp = subprocess.run([sys.executable, "-m", "pneugen", *cmd], cwd=d, env=env,
                                 capture_output=True, text=True, timeout=TIMEOUT)
@@ -166,8 +170,24 @@ def run_case(case, tmp: Path) -> tuple[str, str, str]:
         if cp.returncode == 2 and len(err) == 1 and "Traceback" not in cp.stderr:
             return model, label, "refused: " + err[0]
         if cp.returncode != 0 or "Traceback" in cp.stderr:
-            return model, label, f"{cmd[0]}: exit {cp.returncode}: {' | '.join(err)[:300]}"
-    return model, label, "ran"
+            return model, label, f"{name}: exit {cp.returncode}: {' | '.join(err)[:300]}"
+        out[name] = cp.stdout
+    return model, label, "ran" + (_sil_agreement(out) if SIL else "")
+
+
+SIL = False  # --sil: the adaptive mode on the generated float C too
+SIL_RATIO = (0.8, 1.25)  # C / Python rms of the adaptive mode outside this: "differs"
+
+
+def _sil_agreement(out: dict) -> str:
+    """'' where the float C's adaptive run agrees with Python's, else ' (differs: ...)'."""
+    py, c = (json.loads(out[k])["modes"]["adaptive"] for k in ("python", "c"))
+    a, b = py.get("rms_x"), c.get("rms_x")
+    if a is None and b is None:
+        return ""
+    if a is None or b is None or not SIL_RATIO[0] <= b / a <= SIL_RATIO[1]:
+        return f" (differs: C rms {b}, Python {a}; moves {c['switches']} / {py['switches']})"
+    return ""
 
 
 def main() -> int:
@@ -176,7 +196,10 @@ def main() -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--model", action="append", default=None)
     ap.add_argument("--only", default="", help="the cases whose label contains this")
+    ap.add_argument("--sil", action="store_true", help="the adaptive mode on the float C too")
     a = ap.parse_args()
+    global SIL
+    SIL = a.sil
     models = [Path(m) for m in (a.model or [ROOT / "models" / "nieto2011.toml",
                                             ROOT / "models" / "nieto2011_physical.toml"])]
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(a.jobs) as ex:
@@ -188,9 +211,10 @@ def main() -> int:
     for m in models:
         r = [x for x in res if x[0] == m.name]
         bad = [x for x in r if not (x[2] == "ran" or x[2].startswith("refused: "))]
+        bad_sil = [x for x in r if x[2].startswith("ran (differs")]
         print(f"{m.name}: {len(r)} cases, {sum(x[2] == 'ran' for x in r)} ran, "
               f"{sum(x[2].startswith('refused: ') for x in r)} refused in one line, "
-              f"{len(bad)} else")
+              f"{len(bad)} else" + (f" ({len(bad_sil)} where the C differs)" if SIL else ""))
     for x in res:
         if x[2] != "ran":
             print(f"  {x[0]}: {x[1]}: {x[2]}")

@@ -1,9 +1,10 @@
 """Rig recordings for calibration and replay: CSV `t,y,x,p_s,valves`, and synthetic ones.
 
 Columns (SI, in any order, more allowed; names may be quoted or padded): t (s, uniform: every
-stamp within JITTER_MAX of an interval of its least-squares clock, which is what is used), y (base displacement, m), x (sprung mass from its static position,
-m), p_s (air-spring gauge pressure, Pa), valves (integer bitmask of the OPEN pipes, bit 0 = the
-model file's first pipe). A bad file is one line (SignalError, exit 2). What a rig can have
+stamp within JITTER_MAX of an interval of its least-squares clock, which is what is used), y
+(base displacement, m), x (sprung mass from its static position, m), p_s (air-spring gauge
+pressure, Pa), valves (integer bitmask of the OPEN pipes, bit 0 = the model file's first
+pipe). A bad file is one line (SignalError, exit 2). What a rig can have
 recorded, checked on every value: a sample interval of DT_MIN-DT_MAX s (100 Hz-100 kHz: the
 replay and the fit take one plant step per sample); |x| within the LVDT's full scale (`[sensors]
 lvdt_range`); |y| within Y_MAX; p_s above vacuum (-`[rig] atmospheric_pressure`) and at most
