@@ -98,7 +98,7 @@ def strict(obj):
     """obj with every non-finite number as None (JSON null) and NumPy scalars and arrays as
     Python's: what `dumps` writes (strict JSON has no NaN or Infinity)."""
     if isinstance(obj, dict):
-        return {k: strict(v) for k, v in obj.items()}
+        return {str(k): strict(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [strict(v) for v in obj]
     if isinstance(obj, np.ndarray):

@@ -9,6 +9,7 @@ import pytest
 
 from pneugen import signals
 from pneugen.bench import estimators as B
+from pneugen.util import strict
 
 NAN = math.nan
 
@@ -147,7 +148,7 @@ def test_chirp_windows_noise_free_accuracy_and_crb():
 
 
 def test_jsonable_replaces_non_finite():
-    d = B._jsonable({"a": NAN, "b": [math.inf, 1.0], "c": np.float64(2.0), "d": np.bool_(True)})
+    d = strict({"a": NAN, "b": [math.inf, 1.0], "c": np.float64(2.0), "d": np.bool_(True)})
     assert json.loads(json.dumps(d, allow_nan=False)) == {"a": None, "b": [None, 1.0], "c": 2.0,
                                                           "d": True}
 
@@ -187,7 +188,7 @@ def test_quick_run_files_and_json(quick_run):
     assert set(data) >= {"config", "fig5", "fig8", "fig9", "sweep", "tradeoff", "chirp_windows",
                          "targets", "ops", "timing"}
     assert data["config"]["quick"] is True
-    assert data == B._jsonable(res)  # the JSON holds the same numbers as the returned dict
+    assert data == strict(res)  # the JSON holds the same numbers as the returned dict
     md = (out / "estimators.md").read_text()
     for f in FIGURES:
         assert f"({f})" in md

@@ -35,10 +35,10 @@ from .helpers import (ANF_KEYS, ARITHMETIC_OPS, BASELINE_KEYS, BASELINE_LABELS, 
                       settle_summary, target)
 from .methods import Method, fig9_signal
 from .runner import run
-from .tables import _jsonable, _label
+from .tables import _label
 
 __all__ = ["ANF_KEYS", "ARITHMETIC_OPS", "BASELINE_KEYS", "BASELINE_LABELS", "BLOCK_KEYS",
            "BREAK_NEVER", "BREAK_RMSE", "FIG5", "FIG9_A", "FIG9_F0", "FIG9_F1", "FIG9_T", "FS",
-           "Method", "TOL", "TUNING_FACTOR", "_chirp_windows", "_jsonable", "_label", "breakdown",
+           "Method", "TOL", "TUNING_FACTOR", "_chirp_windows", "_label", "breakdown",
            "crb_span", "fig9_signal", "ours_ops", "run", "select_tuning", "settle_at_rmse",
            "settle_summary", "target"]

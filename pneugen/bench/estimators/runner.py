@@ -15,7 +15,7 @@ from .cases import _chirp_windows, fig5_and_tuning, fig8_piecewise, fig9_chirp, 
 from .figures import _figures
 from .helpers import BREAK_NEVER, BREAK_RMSE, FIG9_T, FS, TOL, TUNING_FACTOR, ours_ops
 from .markdown import _report
-from .tables import _jsonable, _tables_text
+from .tables import _tables_text
 from .targets import _baseline_wins, _targets
 from ...util import write_json, write_text
 
@@ -96,7 +96,7 @@ def _config(runs: int, seed: int, quick: bool, f_tr: float) -> dict:
 
 def _write(out_dir: Path, res: dict) -> None:
     write_text(out_dir / "estimators.md", _report(res))
-    write_json(out_dir / "estimators.json", _jsonable(res), indent=1, allow_nan=False)
+    write_json(out_dir / "estimators.json", res, indent=1)  # strict JSON: NaN as null
 
 
 def _source_hashes() -> dict:

@@ -1,29 +1,11 @@
-"""Formatting of the benchmark's numbers: JSON without NaN, Markdown tables, the tables printed
+"""Formatting of the benchmark's numbers: Markdown tables, the tables printed
 on the console."""
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .helpers import TUNING_FACTOR
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    return x
 
 
 def _f(x, fmt="{:.3g}", pct=False, nan="never"):
