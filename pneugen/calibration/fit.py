@@ -511,7 +511,8 @@ def _bounds(nx_nodes: int, eta: tuple[np.ndarray, np.ndarray], delay: tuple[floa
 def check_time_limit(time_limit: float) -> None:
     """A time limit within TIME_LIMIT_RANGE, else one line (before any work)."""
     lo, hi = TIME_LIMIT_RANGE
-    if not (isinstance(time_limit, (int, float)) and lo <= time_limit <= hi):
+    if isinstance(time_limit, bool) or not (isinstance(time_limit, (int, float))
+                                            and lo <= time_limit <= hi):
         raise PneugenError(f"time limit {time_limit!r}: must be {lo:g} to {hi:g} s")
 
 
