@@ -17,7 +17,7 @@ SCENARIO = ('[excitation]\nkind = "harmonic"\n[[excitation.segment]]\nduration =
 
 
 @pytest.mark.parametrize("old, new", [
-    ("sprung_mass = 115.0", "sprung_mass = 5000.0"),         # Qd asymmetric beyond SciPy's check
+    ("window_max = 2.0", "window_max = 2.0\nobserver_model_noise = 1000.0"),  # Qd asymmetric
     ("volume = 24.0e-3", "volume = 1e-5"),                   # SciPy's Riccati solver fails
     ("restriction = 1.0e-5", "restriction = 1e-2"),          # Van Loan's e^(-A dt) overflows
     ("window_max = 2.0", "window_max = 2.0\nobserver_base_noise = 1e-9"),
@@ -30,6 +30,17 @@ def test_a_key_at_its_ranges_end_simulates(tmp_path, old, new):
     cp = run_cli("simulate", "--model", tmp_path / "m.toml", "--scenario", tmp_path / "s.toml",
                  "--json", "--modes", "adaptive,passive:optimal")
     assert cp.returncode == 0, cp.stderr
+
+
+@pytest.mark.parametrize("old, new", [("sprung_mass = 115.0", "sprung_mass = 5000.0"),
+                                      ("gravity = 9.81", "gravity = 30.0")])
+def test_a_static_pressure_beyond_the_pressure_sensor_is_one_line(tmp_path, old, new):
+    """5000 kg on Table 1's area needs 10.9 MPa, g = 30 needs 0.77 MPa, against the 0.6 MPa
+    sensor: the firmware refused to start in PIL (init_implausible, pressure_range) while the
+    Python loop ran; the model file is refused at load, as for a height outside its range."""
+    (tmp_path / "m.toml").write_text(MODEL.read_text().replace(old, new, 1))
+    assert_one_line_error(run_cli("formulas", "--model", tmp_path / "m.toml"),
+                          "static gauge pressure", "pressure_range", code=2)
 
 
 def test_riccati_doubling_equals_scipys_solution():

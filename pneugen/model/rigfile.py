@@ -166,6 +166,20 @@ def _characteristic(f: RigFile, source: str):
     return ch
 
 
+def _check_static_reading(rig: Rig, source: str) -> None:
+    """The static gauge pressure M g / A_s(z0) within the pressure sensor's full scale: the
+    board reads the sprung mass from it at power-on (Sec. 3), and its firmware refuses to start
+    on a sensor at its rail (`init_implausible`, `pressure_range`); one line otherwise."""
+    p_g, top = rig.static_gauge_pressure, rig.file.sensors.pressure_range
+    if p_g >= top:
+        f = rig.file.rig
+        raise ModelFileError(
+            f"{source}: [rig] sprung_mass = {f.sprung_mass:g} kg needs a static gauge pressure "
+            f"M g / A_s = {p_g:.4g} Pa, at or above the pressure sensor's full scale [sensors] "
+            f"pressure_range = {top:g} Pa: the board's start-up reading (Sec. 3) saturates "
+            f"(a lighter mass, a larger effective_area or a sensor of a wider range)")
+
+
 def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> Rig:
     """Validate a rig file's text and return the Rig (warnings through RigFileWarning)."""
     try:
@@ -189,6 +203,7 @@ def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> 
         pipes.append(Pipe(p.name, C_r, p.diameter, conn))
     digest = hashlib.sha256(raw if raw is not None else text.encode()).hexdigest()
     rig = Rig(file=f, source=source, sha256=digest, characteristic=ch, pipes=tuple(pipes))
+    _check_static_reading(rig, source)
     stated = f.rig.static_gauge_pressure
     if stated is not None:
         p_eq = rig.static_gauge_pressure
