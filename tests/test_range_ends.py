@@ -34,13 +34,21 @@ def test_a_key_at_its_ranges_end_simulates(tmp_path, old, new):
 
 @pytest.mark.parametrize("old, new", [("sprung_mass = 115.0", "sprung_mass = 5000.0"),
                                       ("gravity = 9.81", "gravity = 30.0")])
-def test_a_static_pressure_beyond_the_pressure_sensor_is_one_line(tmp_path, old, new):
+def test_a_static_pressure_beyond_the_pressure_sensor_is_one_line_where_the_board_runs(
+        tmp_path, old, new):
     """5000 kg on Table 1's area needs 10.9 MPa, g = 30 needs 0.77 MPa, against the 0.6 MPa
     sensor: the firmware refused to start in PIL (init_implausible, pressure_range) while the
-    Python loop ran; the model file is refused at load, as for a height outside its range."""
-    (tmp_path / "m.toml").write_text(MODEL.read_text().replace(old, new, 1))
-    assert_one_line_error(run_cli("formulas", "--model", tmp_path / "m.toml"),
-                          "static gauge pressure", "pressure_range", code=2)
+    Python loop ran. The closed loop and the generator refuse it in one line; the physics
+    (formulas) and a passive run do not need the sensor and run."""
+    m = tmp_path / "m.toml"
+    m.write_text(MODEL.read_text().replace(old, new, 1))
+    (tmp_path / "s.toml").write_text(SCENARIO)
+    assert run_cli("formulas", "--model", m).returncode == 0
+    sim = ["simulate", "--model", m, "--scenario", tmp_path / "s.toml", "--json", "--modes"]
+    assert run_cli(*sim, "passive:narrow").returncode == 0
+    for cmd in (sim + ["adaptive"], ["generate", "--model", m, "--out", tmp_path / "g"]):
+        assert_one_line_error(run_cli(*cmd), "static gauge pressure", "pressure_range", code=2)
+    assert not (tmp_path / "g").exists()
 
 
 def test_riccati_doubling_equals_scipys_solution():

@@ -43,7 +43,7 @@ from ..estimators.windowed import WindowedEstimator
 from . import pil_protocol
 from ..identify.mass import mod2_layout, static_reading_function
 from ..model.formulas import formulas
-from ..model.rigfile import Rig
+from ..model.rigfile import Rig, check_static_reading
 from ..toolchain import BUILD, GENERATED, PKG
 from ..model.sensors import lvdt_adc, pressure_adc
 from ..sim.loop import board_front
@@ -90,6 +90,7 @@ def validate(rig: Rig) -> None:
     bad = [str(k) for k, v in vals.items() if not np.isfinite(v)]
     if bad:
         raise ModelFileError(f"{rig.source}: non-finite parameters: {', '.join(bad)}")
+    check_static_reading(rig)  # the board's start-up reading within its sensor's range
     f = formulas(rig)  # also refuses a statically unstable spring
     if not np.isfinite(f.omega_tr):
         raise ModelFileError(f"{rig.source}: omega_tr is not finite")

@@ -166,10 +166,13 @@ def _characteristic(f: RigFile, source: str):
     return ch
 
 
-def _check_static_reading(rig: Rig, source: str) -> None:
+def check_static_reading(rig: Rig) -> None:
     """The static gauge pressure M g / A_s(z0) within the pressure sensor's full scale: the
     board reads the sprung mass from it at power-on (Sec. 3), and its firmware refuses to start
-    on a sensor at its rail (`init_implausible`, `pressure_range`); one line otherwise."""
+    on a sensor at its rail (`init_implausible`, `pressure_range`); one line otherwise. Checked
+    where the board is in the loop (the closed loops, the generated C), not on loading: the
+    physics of a heavier rig (formulas, transmissibility) does not need its sensor."""
+    source = rig.source
     p_g, top = rig.static_gauge_pressure, rig.file.sensors.pressure_range
     if p_g >= top:
         f = rig.file.rig
@@ -203,7 +206,6 @@ def parse_rig(text: str, source: str = "<string>", raw: bytes | None = None) -> 
         pipes.append(Pipe(p.name, C_r, p.diameter, conn))
     digest = hashlib.sha256(raw if raw is not None else text.encode()).hexdigest()
     rig = Rig(file=f, source=source, sha256=digest, characteristic=ch, pipes=tuple(pipes))
-    _check_static_reading(rig, source)
     stated = f.rig.static_gauge_pressure
     if stated is not None:
         p_eq = rig.static_gauge_pressure

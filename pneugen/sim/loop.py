@@ -29,7 +29,7 @@ from ..estimators.windowed import CasadiOps, WindowedEstimator
 from ..identify.mass import reading_from_counts, startup_counts
 from ..model import numeric as N
 from ..model.bellows import time_on_stops
-from ..model.rigfile import Rig
+from ..model.rigfile import Rig, check_static_reading
 from .excitation import ExcitationSeries
 from .harness import REC, Harness, exogenous, harness
 from .plant import AssumptionReport, assumption_monitor, plant, valve_inputs
@@ -333,6 +333,7 @@ def run_closed(rig: Rig, ex: ExcitationSeries, measured: str, oracle: bool,
     transient law was generated from (default the controller's rig); plant_delay: the plant's
     valve delay, s (default the rig file's [valves] delay)."""
     t0 = time.perf_counter()
+    check_static_reading(controller_rig or rig)  # the board reads its mass at power-on
     pc = PythonCounts(rig, oracle, controller_rig, law, design_rig, measured)
     lw = pc.law
     hs = loop_harness(rig, measured, plant_delay)
