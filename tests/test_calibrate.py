@@ -292,14 +292,17 @@ def test_a_recording_at_another_load_is_fitted_at_its_own_mass():
     assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
 
 
-def test_a_fit_stops_at_its_time_limit_with_its_last_iterate(tmp_path):
+def test_a_fit_stops_at_its_time_limit_with_its_last_iterate(tmp_path, monkeypatch):
     """IPOPT's wall clock is bounded (default `TIME_LIMIT`, 240 s: the issue's 5 minutes of
     fitting): past it the fit returns its last iterate, not converged, with IPOPT's status; a
-    limit outside its range is one line before any work."""
+    limit outside its range is one line before any work. The limit here is 1 us (the range's
+    floor lowered for the test), which no IPOPT iteration meets on any machine: the outcome does
+    not depend on the machine's speed."""
     rig = load_rig(PHYS)
     t, y, yd, m = excitation(1, T=3.0, n_switch=1)
     rec = synthesize(rig, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
-    fit = C.calibrate(rig, rec, ["damping", "friction"], n_windows=1, time_limit=1.0)
+    monkeypatch.setattr(C, "TIME_LIMIT_RANGE", (1e-9, C.TIME_LIMIT_RANGE[1]))
+    fit = C.calibrate(rig, rec, ["damping", "friction"], n_windows=1, time_limit=1e-6)
     assert not fit.converged and fit.status == "Maximum_WallTime_Exceeded"
     assert all(np.isfinite(v) for v in fit.values.values())
     for bad in ("0", "nan", "1e9"):
