@@ -628,8 +628,11 @@ def cmd_calibrate(args) -> int:
         print(f"residual rms: x {fit.residual_rms['x']:.3g} m, p_s {fit.residual_rms['p_s']:.3g} Pa;"
               f" {fit.iterations} iterations, {fit.seconds:.1f} s -> {args.out}")
         if not fit.converged:
-            print(f"warning: the fit did not converge ({fit.status}): the record may not "
-                  "excite every fitted key (fewer keys, or a longer record with more switches)")
+            why = ("the time limit stopped it: a longer --time-limit"
+                   if fit.status == "Maximum_WallTime_Exceeded" else
+                   "the record may not excite every fitted key: fewer keys, or a longer "
+                   "record with more switches")
+            print(f"warning: the fit did not converge ({fit.status}): {why}")
     return 0
 
 
