@@ -60,3 +60,18 @@ def test_board_checks_apply_issue_13s_targets_per_kind():
     assert says("fig9", "moves per") == "FAIL"  # 6 > 5 per second
     assert says("fig10b", "rms") == "FAIL"     # 0.11 > narrow's 0.10 (not C_r,opt's 0.05)
     assert len(lines) == 7
+
+
+def test_a_board_run_that_stopped_fails_whatever_its_figures():
+    """A run whose height left the valid range stops: its rms covers only what ran (a short
+    run can look good), so the board's checks fail it by name."""
+    stop = "stopped at t = 4.481 s: the air-spring height z = 79.9 mm left the valid range"
+    rows = [dict(_row("pw", "adaptive:transient", 0.9, moves=3), stopped=stop),
+            _row("pw", "oracle:transient", 1.0, moves=10, wrong=1.0)]
+    lines = board_checks(rows)
+    assert [ln for ln in lines if "ran its whole duration" in ln] == []  # "pw": no kind
+    rows = [dict(r, scenario="fig8") for r in rows]
+    lines = board_checks(rows)
+    assert all(ln.startswith("PASS") for ln in lines if "whole" not in ln)
+    assert [ln[:4] for ln in lines if "ran its whole duration" in ln] == ["FAIL"]
+    assert len(board_checks([dict(r, stopped=None) for r in rows])) == 3

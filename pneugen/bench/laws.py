@@ -199,6 +199,12 @@ def _board_chirp(a: dict, opt: dict, tag: str) -> list[str]:
                     B["chirp_moves_per_s"])]
 
 
+def board_stopped(a: dict, tag: str) -> list[str]:
+    """A FAIL line where the adaptive run did not run its whole duration (the height left the
+    valid range on a plant without bump stops): its rms and moves cover only what ran."""
+    return [f"FAIL  {tag}: ran its whole duration: {a['stopped']}"] if a.get("stopped") else []
+
+
 def board_checks(rows: list, law: str = "transient") -> list[str]:
     """Issue 13's targets for the board (`budgets.BOARD`), per scenario of `BOARD_KINDS` and
     damping: piecewise against the oracle, chirps against C_r,opt, Fig. 10 against the better
@@ -222,6 +228,7 @@ def board_checks(rows: list, law: str = "transient") -> list[str]:
             out.append(verdict(f"{tag}: rms <= the best pipe's ({best['mode'].split(':')[1]}, "
                                f"{best['rms_mm']:.3f} mm; ratio)", a["rms_mm"] / best["rms_mm"],
                                BOARD["passive_rms_over_best_pipe"]))
+        out += board_stopped(a, tag)
     return out
 
 
