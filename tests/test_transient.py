@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from pneugen.config.timing import Timing
 from pneugen.control.laws import loop_law
 from pneugen.control.transient import NZ, SCALE, W_SCALE, TransientLaw, pi_matrix
 from pneugen.errors import ModelFileError
@@ -333,3 +334,55 @@ def test_the_law_does_not_hold_a_configuration_away_from_the_target_for_good():
     assert old_wrong > 25.0 and old_rms > 1.4 * narrow  # the failure this guards against
     assert wrong < 15.0, wrong
     assert rms < 1.3 * narrow, (rms, narrow)
+
+
+TONE_ABOVE_F_TR = """name = "tone_5p4"
+[excitation]
+kind = "piecewise"
+noise_variance = 5.0e-9
+seed = {seed}
+[[excitation.segment]]
+duration = 15.0
+amplitude = 1.27e-3
+frequency = 5.41
+[loop]
+measured = "response"
+"""
+
+
+def _brakes_after_steps(tmp_path, settle: float, seed: int):
+    """(moves, [time since the estimate last stepped at each move away from the target]) on a
+    5.41 Hz tone far above f_tr (the target: the wide pipe once the estimate is valid), the
+    board's configuration, no damping, `estimate_settle` = settle."""
+    rig = load_rig(MODEL)
+    cfg = dataclasses.replace(rig.file.controller, estimate_settle=settle)
+    rig = dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg))
+    path = tmp_path / f"tone_{seed}.toml"
+    path.write_text(TONE_ABOVE_F_TR.format(seed=seed))
+    r = run_scenario(rig, load_scenario(path), ("adaptive:transient",),
+                     progress=False).results["adaptive:transient"]
+    f = np.nan_to_num(r.f_hat)
+    stepped = np.abs(np.diff(f)) > rig.file.controller.estimate_step * np.maximum(f[:-1], 0.05)
+    f_tr = math.sqrt(N.value(rig, "omega_tr_sq")) / (2 * math.pi)
+    delay = Timing.of(rig).valve_delay  # r.pipe: the configuration acting at the valves
+    steps = np.flatnonzero(stepped) + 1  # the samples at which the law saw a step
+    ages = []
+    for k in np.flatnonzero(np.diff(r.pipe)) + 1:
+        d = k - delay  # the sample of the command
+        # a move to the narrow pipe where the estimate puts the target on the wide one
+        if r.pipe[k] == 0 and f[d] > 1.1 * f_tr:
+            before = steps[steps <= d]
+            ages.append(r.t[d] - (r.t[before[-1]] if len(before) else -np.inf))
+    return len(r.switch_times()), ages
+
+
+def test_no_brake_move_before_the_filter_settles_after_a_step_of_the_estimate(tmp_path):
+    """A new window steps the estimate; the law's forced response Pi(omega) w jumps with it and
+    its filter reads the jump as free energy until it re-converges. Without the wait
+    (`estimate_settle` = 0) the law brakes on that (moves to the narrow pipe within the first
+    0.2 s after a step); with the default it waits, and moves less."""
+    moves0, ages0 = _brakes_after_steps(tmp_path, 0.0, seed=5)
+    moves, ages = _brakes_after_steps(tmp_path, 0.2, seed=5)
+    assert sum(a < 0.2 for a in ages0) >= 5, ages0  # the failure this guards against
+    assert all(a >= 0.2 - 1e-9 for a in ages), [a for a in ages if a < 0.2]
+    assert moves < 0.75 * moves0, (moves, moves0)  # 49 against 79 when written

@@ -68,6 +68,17 @@ class ControllerConfig:
                                          doc="transient law: relative error of the estimated "
                                              "frequency the significance test allows for (the "
                                              "forced response it shifts is no free energy)")
+    estimate_step: float = param("", in_range(0.0, 1.0), default=0.01,
+                                 doc="transient law: a change of the estimated frequency from "
+                                     "one sample to the next larger than this (relative) is a "
+                                     "step of the estimate (a new window's), after which moves "
+                                     "away from the target wait `estimate_settle`")
+    estimate_settle: float = param("s", in_range(0.0, 10.0), default=0.2,
+                                   doc="transient law: after a step of the estimate, the time "
+                                       "during which no move away from the target is made (the "
+                                       "forced response Pi(omega) w jumps with the estimate, "
+                                       "and the law's filter reads the jump as free energy "
+                                       "until it has re-converged; 0: no wait)")
     line_model: str = param("", one_of("describing", "small_signal"), default="describing",
                             doc="transient law: a physical (nonlinear) line's restriction in the "
                                 "law's model (observer, forced responses, free energies): "

@@ -191,6 +191,7 @@ class TransientDesign:
     Rm: np.ndarray  # measurement noise variances (2): x (mm^2), p_s (kPa^2)
     nis_alpha: float
     recover: int  # samples
+    settle: int  # samples without a move away from the target after a step of the estimate
     token_rate: float  # tokens per sample
     burst: float
     x_limit: float  # plausible |LVDT deviation| (m)
@@ -318,7 +319,7 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
         schedule=_law_schedule(rig, cfg, configs, laws, dt, delay, horizon, omega_ref),
         row_scale=SCALE / W_SCALE, Qd=np.array([qx, qx, qx, qx, qw, qw]) * dt,
         Rm=np.array([var_x, var_p]), nis_alpha=min(1.0, dt / cfg.observer_nis_time),
-        recover=tm.observer_recover,
+        recover=tm.observer_recover, settle=tm.estimate_settle,
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
         x_limit=sens.lvdt_range, p_limit=sens.pressure_range)
 
@@ -342,7 +343,7 @@ class StateLayout:
                "steady": [f"z{i}" for i in range(NZ)] + ["obs_age"],
                "shared": ["w0", "w1"]}[self.observer]
         return obs + ["dpa"] * self.describing + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                      "healthy_for"]
+                      "healthy_for", "f_last", "quiet"]
 
     @property
     def size(self) -> int:
@@ -566,7 +567,7 @@ class TransientLaw:
         st += [0.0] * self.layout.describing  # dpa
         safe = float(self.paper.safe)
         st += self.paper.initial_state()
-        st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover)]
+        st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover), 0.0, 1e9]
         return st
 
     # ------------------------------------------------------------------------------- the step
@@ -612,6 +613,7 @@ class TransientLaw:
             J_noise = _sel(target, noise)
         want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
                                   J_noise)
+        want, f_last, quiet = self._after_step(g, f_hat, want, target)
         command, track, acting = self._gate(g, want, target, valid, ready, healthy, applied)
         if self.shared:
             obs_next = [zu[4], zu[5]]
@@ -624,7 +626,7 @@ class TransientLaw:
             obs_next.append(SC.low_pass(g["dpa"], zu[2] * SCALE[2], zu[3] * SCALE[2],
                                         self.d.schedule.alpha))
             self.m = self.d
-        state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for)
+        state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for, f_last, quiet)
         return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
     def _keep(self, lvdt_check):
@@ -648,7 +650,7 @@ class TransientLaw:
         (z, None, ...); sharing the base-motion observer: (None, None, the scalars and the tone
         filter's w0, w1)."""
         names = ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                 "healthy_for"]
+                 "healthy_for", "f_last", "quiet"]
         if self.shared:
             return None, None, {name: X[self.layout.index(name)] for name in names + ["w0", "w1"]}
         g = {name: X[self.layout.index(name)] for name in names}
@@ -823,6 +825,22 @@ class TransientLaw:
                             ca.if_else(ca.logic_and(gain > self.cfg.band * J_stay, gain > floor),
                                        best, stay))
         return ca.if_else(healthy, want_t, target), J_stay
+
+    def _after_step(self, g, f_hat, want, target):
+        """(want, the estimate kept for the next sample, samples since it last stepped): a move
+        away from the target waits `estimate_settle` after a step of the estimate (a change
+        larger than `estimate_step`, relative, from the previous sample's: a new window).
+        Why: Pi(omega) w jumps with omega, and the filter's free response xi - Pi w carries
+        the jump until the filter has re-converged; a brake on it removes no free energy and
+        starts a transient of its own. Measured on a 6.5 -> 1 Hz down-chirp without damping
+        (docs/laws.md, "A step of the estimate"): the brake pairs came at the estimator's
+        windows, 0.5 s apart, with J three to ten times the oracle's, and did not lower it.
+        Moves to the target do not wait."""
+        f = ca.fmin(ca.fmax(f_hat, 0.0), 1e6)  # NaN -> 0, inf -> 1e6: the state stays finite
+        jump = ca.fabs(f - g["f_last"]) > self.cfg.estimate_step * ca.fmax(g["f_last"], 0.05)
+        quiet = ca.if_else(jump, 0.0, ca.fmin(g["quiet"] + 1.0, 1e9))
+        ok = ca.logic_or(want == target, quiet >= self.d.settle)
+        return ca.if_else(ok, want, g["cmd"]), f, quiet
 
     def _stay_away(self, J_stay, J_d, cmd, target):
         """The configuration kept when no move gains: the command, but away from the target only
