@@ -355,7 +355,10 @@ def _brakes_after_steps(tmp_path, settle: float, seed: int):
     5.41 Hz tone far above f_tr (the target: the wide pipe once the estimate is valid), the
     board's configuration, no damping, `estimate_settle` = settle."""
     rig = load_rig(MODEL)
-    cfg = dataclasses.replace(rig.file.controller, estimate_settle=settle)
+    # switch_brake_time 0: the wait everywhere, also in the 2 s after the target's change
+    # from the safe pipe at the start (the exception's own guard: Fig. 8's middle segment in
+    # tests/test_laws.py)
+    cfg = dataclasses.replace(rig.file.controller, estimate_settle=settle, switch_brake_time=0.0)
     rig = dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg))
     path = tmp_path / f"tone_{seed}.toml"
     path.write_text(TONE_ABOVE_F_TR.format(seed=seed))

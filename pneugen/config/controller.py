@@ -79,6 +79,11 @@ class ControllerConfig:
                                        "forced response Pi(omega) w jumps with the estimate, "
                                        "and the law's filter reads the jump as free energy "
                                        "until it has re-converged; 0: no wait)")
+    switch_brake_time: float = param("s", in_range(0.0, 60.0), default=2.0,
+                                     doc="transient law: for this long after a change of the "
+                                         "target, moves away from it do not wait "
+                                         "`estimate_settle` (the switch's free response is real "
+                                         "and damping it is the law's purpose)")
     line_model: str = param("", one_of("describing", "small_signal"), default="describing",
                             doc="transient law: a physical (nonlinear) line's restriction in the "
                                 "law's model (observer, forced responses, free energies): "

@@ -27,6 +27,7 @@ class Timing:
     observer_recover: int  # transient law: healthy this long before it acts again
     min_dwell: int  # paper law: shortest interval between two switches (floor(t fs + 0.5))
     estimate_settle: int  # transient law: no move away from the target after an estimate step
+    switch_brake: int  # transient law: after a target change, brakes do not wait that long
     startup: int  # firmware: readings summed at power-on (>= 1)
     fw_recover: int  # firmware: clean samples with safe valves after a fault (>= 1)
 
@@ -40,6 +41,7 @@ class Timing:
         return cls(fs, delay, max(1, samples(c.horizon, fs)),
                    max(delay, samples(c.min_gap, fs), 1), samples(c.observer_recover_time, fs),
                    math.floor(c.min_dwell * fs + 0.5), samples(c.estimate_settle, fs),
+                   samples(c.switch_brake_time, fs),
                    max(1, samples(fw.startup_time, fs)),
                    max(1, samples(fw.recover_time, fs)))
 

@@ -192,6 +192,7 @@ class TransientDesign:
     nis_alpha: float
     recover: int  # samples
     settle: int  # samples without a move away from the target after a step of the estimate
+    switch_brake: int  # samples after a change of the target during which brakes do not wait
     token_rate: float  # tokens per sample
     burst: float
     x_limit: float  # plausible |LVDT deviation| (m)
@@ -320,6 +321,7 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
         row_scale=SCALE / W_SCALE, Qd=np.array([qx, qx, qx, qx, qw, qw]) * dt,
         Rm=np.array([var_x, var_p]), nis_alpha=min(1.0, dt / cfg.observer_nis_time),
         recover=tm.observer_recover, settle=tm.estimate_settle,
+        switch_brake=tm.switch_brake,
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
         x_limit=sens.lvdt_range, p_limit=sens.pressure_range)
 
@@ -835,11 +837,16 @@ class TransientLaw:
         starts a transient of its own. Measured on a 6.5 -> 1 Hz down-chirp without damping
         (docs/laws.md, "A step of the estimate"): the brake pairs came at the estimator's
         windows, 0.5 s apart, with J three to ten times the oracle's, and did not lower it.
-        Moves to the target do not wait."""
+        Moves to the target do not wait, nor do brakes within `switch_brake_time` of a change
+        of the target: a switch leaves real free energy, and damping it is what the law is for
+        (without the exception Fig. 8's middle segment 0.49 -> 0.66 mm rms)."""
         f = ca.fmin(ca.fmax(f_hat, 0.0), 1e6)  # NaN -> 0, inf -> 1e6: the state stays finite
         jump = ca.fabs(f - g["f_last"]) > self.cfg.estimate_step * ca.fmax(g["f_last"], 0.05)
         quiet = ca.if_else(jump, 0.0, ca.fmin(g["quiet"] + 1.0, 1e9))
-        ok = ca.logic_or(want == target, quiet >= self.d.settle)
+        # within `switch_brake_time` of a change of the target the free response is the
+        # switch's own, real: its brakes do not wait (Fig. 8's middle segment)
+        ok = ca.logic_or(ca.logic_or(want == target, quiet >= self.d.settle),
+                         g["paper_since"] < self.d.switch_brake)
         return ca.if_else(ok, want, g["cmd"]), f, quiet
 
     def _stay_away(self, J_stay, J_d, cmd, target):
