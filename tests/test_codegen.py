@@ -504,8 +504,10 @@ def test_valves_override_python_equals_double_c(rig, board_libs, tmp_path):
     assert c.healthy[OVERRIDE_AT - 1000:end + 2000].all()
     assert not before.healthy[OVERRIDE_AT:OVERRIDE_AT + 20].all()
     a, b = after_override(c, end), after_override(before, end)
-    # measured: f_hat error max 3.5 % against 29.8 %, mean 1.0 against 5.2 %; 9 moves each
-    assert a["f_err_max"] <= 0.05 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
+    # measured: f_hat error max 3.5 % against 29.8 %, mean 1.0 against 5.2 %, 9 moves each;
+    # since the law's wait after a step of the estimate (the loop's moves differ) 6.2 %
+    # against 60 %, mean 1.9 against 7.6 %, 7 moves against 13
+    assert a["f_err_max"] <= 0.08 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
     assert a["f_err_mean"] < 0.5 * b["f_err_mean"], (a, b)
     assert a["moves"] <= b["moves"], (a, b)
 

@@ -242,8 +242,10 @@ def test_pil_fault_override_is_followed_by_the_controller(rig, images, tmp_path)
     np.testing.assert_array_equal(res.pipe, sil[True].pipe)
     assert np.array_equal(res.f_hat, sil[True].f_hat)  # bit for bit
     a, b = after_override(res, end), after_override(sil[False], end)
-    # measured: f_hat error max 3.7 % against 18.8 %, mean 1.2 against 5.2 %; 9 moves each
-    assert a["f_err_max"] <= 0.05 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
+    # measured: f_hat error max 3.7 % against 18.8 %, mean 1.2 against 5.2 %, 9 moves each;
+    # since the law's wait after a step of the estimate (the loop's moves differ) 6.2 %
+    # against 60 %, mean 1.9 against 7.6 %, 7 moves against 13
+    assert a["f_err_max"] <= 0.08 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
     assert a["f_err_mean"] < 0.5 * b["f_err_mean"], (a, b)
     assert a["moves"] <= b["moves"], (a, b)
     # the fault's first iteration makes the update again (the command was the wide pipe); in
