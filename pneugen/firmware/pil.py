@@ -48,6 +48,7 @@ PIL_VERSION = P.VERSION
 BOOT_TIMEOUT = 30.0
 SPIN = 0.002
 STEP_TIMEOUT = 10.0
+EXIT_GRACE = 2.0  # s: a QEMU whose pipes closed is given this long to be reaped (`step`)
 STATES = P.STATES
 
 
@@ -189,6 +190,14 @@ class PilSession:
             os.write(self.fd_out, SAMPLE.pack(self.samples & 0xFFFFFFFF, int(lvdt), int(pressure),
                                               flags, int(lvdt if measured is None else measured)))
         except BrokenPipeError:
+            # the kernel closes a dying QEMU's pipes before its exit can be collected: give it
+            # EXIT_GRACE to be reaped, so that the error says that QEMU stopped (under load the
+            # write could fail while poll() still saw it running)
+            if self.proc is not None:
+                try:
+                    self.proc.wait(timeout=EXIT_GRACE)
+                except subprocess.TimeoutExpired:
+                    pass
             self._alive("mid-run")
             raise PilError(f"the firmware closed its input after {self.samples} samples") from None
         head = self._read(4 + REPORT.size, self.timeout, at_least=4)
