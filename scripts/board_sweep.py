@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import multiprocessing as mp
 import random
 import sys
@@ -31,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from observer_variants import _override  # noqa: E402
 
+from pneugen.errors import PneugenError  # noqa: E402
 from pneugen.bench.laws import _board_chirp, _board_piecewise, _row, board_stopped  # noqa: E402
 from pneugen.identify.mass import startup_rig  # noqa: E402
 from pneugen.model.rigfile import load_rig  # noqa: E402
@@ -102,24 +102,45 @@ def tally(results: list) -> collections.Counter:
     return c
 
 
+def _numbers(kind, lo: float, hi: float):
+    """An argparse type: comma-separated numbers of `kind` in [lo, hi] (one-line error else)."""
+    def parse(text: str) -> list:
+        try:
+            vals = [kind(v) for v in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: comma-separated {kind.__name__}s") from None
+        bad = [v for v in vals if not lo <= v <= hi]
+        if bad:
+            raise argparse.ArgumentTypeError(f"{bad[0]!r} is not in [{lo:g}, {hi:g}]")
+        return vals
+    return parse
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="101,202")
-    ap.add_argument("--count", type=int, default=6, help="piecewise and chirps per seed")
+    ap.add_argument("--seeds", type=_numbers(int, 0, 2**31 - 1), default=[101, 202])
+    ap.add_argument("--count", type=lambda t: _numbers(int, 1, 1000)(t)[0], default=6,
+                    help="piecewise and chirps per seed")
     ap.add_argument("--set", action="append", default=[], help="table.key=value")
     ap.add_argument("--model", default="")
-    ap.add_argument("--dampings", default="0,0.05")
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--dampings", type=_numbers(float, 0.0, 0.9), default=[0.0, 0.05])
+    ap.add_argument("--jobs", type=lambda t: _numbers(int, 1, 64)(t)[0], default=2)
     ap.add_argument("--json", help="write the verdicts and rows here")
     ap.add_argument("--keep", help="write the scenario files here (default: a temporary folder)")
     a = ap.parse_args()
+    try:  # the model file and the overrides, once, before any worker starts
+        _override(load_rig(a.model) if a.model else load_rig(), a.set)
+    except (PneugenError, OSError) as e:
+        ap.error(str(e))
+    except (ValueError, AttributeError) as e:  # --set: not table.key=value, or no such key
+        ap.error(f"--set {a.set}: {e}")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(a.keep) if a.keep else Path(tmp)
         out.mkdir(parents=True, exist_ok=True)
-        tasks = [(a.model, a.set, str(out / f"{name}.toml"), kind, float(z))
-                 for seed in map(int, a.seeds.split(","))
+        tasks = [(a.model, a.set, str(out / f"{name}.toml"), kind, z)
+                 for seed in a.seeds
                  for name, kind in scenarios(a.count, seed, out)
-                 for z in a.dampings.split(",")]
+                 for z in a.dampings]
         with mp.Pool(a.jobs) as pool:
             results = pool.map(judge, tasks, chunksize=1)
     for r in results:

@@ -19,6 +19,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's pneugen
 
 from pneugen.bench.laws import _row  # noqa: E402
+from pneugen.config.schema import replace_checked  # noqa: E402
+from pneugen.errors import PneugenError  # noqa: E402
 from pneugen.identify.mass import startup_rig  # noqa: E402
 from pneugen.model.rigfile import load_rig  # noqa: E402
 from pneugen.sim.run import damping_for_ratio, run_scenario, with_damping  # noqa: E402
@@ -34,7 +36,8 @@ def _override(rig, settings):
         t = getattr(f, table)
         old = getattr(t, name)
         v = value.lower() == "true" if isinstance(old, bool) else type(old)(value)
-        f = dataclasses.replace(f, **{table: dataclasses.replace(t, **{name: v})})
+        # checked as loading checks it: a value outside its documented range is refused
+        f = dataclasses.replace(f, **{table: replace_checked(t, f"[{table}]", "--set", **{name: v})})
     return dataclasses.replace(rig, file=f)
 
 
@@ -47,7 +50,12 @@ def main() -> None:
     ap.add_argument("--modes", default="adaptive:transient")
     ap.add_argument("--json", help="write the rows here")
     a = ap.parse_args()
-    rig = _override(load_rig(), a.set)
+    try:
+        rig = _override(load_rig(), a.set)
+    except PneugenError as e:
+        ap.error(str(e))
+    except (ValueError, AttributeError) as e:  # not table.key=value, or no such key
+        ap.error(f"--set {a.set}: {e}")
     rows = []
     for zeta in map(float, a.dampings.split(",")):
         prig = with_damping(rig, damping_for_ratio(rig, zeta)) if zeta else rig

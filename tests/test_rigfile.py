@@ -68,6 +68,12 @@ def test_gauge_reading_sets_gas_pressure_to_gauge(model_text):
     ("height = 0.105", "height = 0.150", ["[rig] height = 0.15", "valid range"]),
     ("volume_slope = 9.0e-3", "volume_slope = 3.0e-2", ["volume V_s(z)", "must stay > 0"]),
     ("height = 0.105", "height = 0.105\nheight = 0.2", ["not valid TOML"]),
+    ('law = "transient"', 'law = "transient"\nestimate_settle = -0.1',
+     ["[controller] estimate_settle = -0.1", "must be in [0, 10]", "(s)"]),
+    ('law = "transient"', 'law = "transient"\nestimate_step = 2.0',
+     ["[controller] estimate_step = 2.0", "must be in [0, 1]"]),
+    ('law = "transient"', 'law = "transient"\nswitch_brake_time = nan',
+     ["[controller] switch_brake_time = nan", "must be finite"]),
 ])
 def test_bad_values_get_one_line_errors(model_text, old, new, fragments):
     with pytest.raises(ModelFileError) as ei:
