@@ -476,7 +476,7 @@ def test_valves_override_python_equals_double_c(rig, board_libs, tmp_path):
     whose valves are known, valves_applied after each): Python (`PythonCounts`) = double C
     (pneugen_valves_expected / _applied) at every sample. Against the controller not told (the
     firmware before): its observer stays healthy, and after the override its estimate is closer
-    with no more moves."""
+    and its response smaller."""
     from pneugen.config.timing import Timing
     from pneugen.control.laws import layout
     from pneugen.identify.mass import startup_rig
@@ -506,10 +506,13 @@ def test_valves_override_python_equals_double_c(rig, board_libs, tmp_path):
     a, b = after_override(c, end), after_override(before, end)
     # measured: f_hat error max 3.5 % against 29.8 %, mean 1.0 against 5.2 %, 9 moves each;
     # since the law's wait after a step of the estimate (the loop's moves differ) 6.2 %
-    # against 60 %, mean 1.9 against 7.6 %, 7 moves against 13
+    # against 60 %, mean 1.9 against 7.6 %, 7 moves against 13; since the way back from a
+    # brake on an invalid estimate 3.7 % against 94 %, mean 0.8 against 10.4 %, rms 0.81
+    # against 1.37 mm, 11 moves against 1 (not told, the observer diverged and the paper law,
+    # which does not brake, acted: the move count says nothing, the response does)
     assert a["f_err_max"] <= 0.08 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
     assert a["f_err_mean"] < 0.5 * b["f_err_mean"], (a, b)
-    assert a["moves"] <= b["moves"], (a, b)
+    assert a["rms_x_mm"] < b["rms_x_mm"], (a, b)
 
 
 def test_valves_applied_refuses_a_mask_that_is_no_configuration(rig, board_libs, tmp_path):

@@ -213,8 +213,8 @@ def test_pil_fault_override_is_followed_by_the_controller(rig, images, tmp_path)
     pneugen_valves_applied). The firmware = the float SIL overridden the same way and told
     (`sim.harness.Overridden`), bit for bit at every sample. Against the firmware before (the
     controller not told: the float SIL with report=False, which the image before this change
-    matched bit for bit): in the 2 s after the recovery the estimate is closer and there are no
-    more valve moves; the update made again costs instructions at the fault's onset only."""
+    matched bit for bit): in the 2 s after the recovery the estimate is closer and the response
+    smaller; the update made again costs instructions at the fault's onset only."""
     from pneugen.sim.harness import Overridden, run_loop
     from pneugen.sim.loop import loop_harness, loop_result
 
@@ -244,10 +244,13 @@ def test_pil_fault_override_is_followed_by_the_controller(rig, images, tmp_path)
     a, b = after_override(res, end), after_override(sil[False], end)
     # measured: f_hat error max 3.7 % against 18.8 %, mean 1.2 against 5.2 %, 9 moves each;
     # since the law's wait after a step of the estimate (the loop's moves differ) 6.2 %
-    # against 60 %, mean 1.9 against 7.6 %, 7 moves against 13
+    # against 60 %, mean 1.9 against 7.6 %, 7 moves against 13; since the way back from a
+    # brake on an invalid estimate 3.7 % against 94 %, mean 0.8 against 10.4 %, rms 0.81
+    # against 1.37 mm, 11 moves against 1 (not told, the observer diverged and the paper law,
+    # which does not brake, acted: the move count says nothing, the response does)
     assert a["f_err_max"] <= 0.08 and a["f_err_max"] < 0.5 * b["f_err_max"], (a, b)
     assert a["f_err_mean"] < 0.5 * b["f_err_mean"], (a, b)
-    assert a["moves"] <= b["moves"], (a, b)
+    assert a["rms_x_mm"] < b["rms_x_mm"], (a, b)
     # the fault's first iteration makes the update again (the command was the wide pipe); in
     # the recovery the valves are known before the step (pneugen_valves_expected)
     ins = pil.instructions

@@ -74,6 +74,10 @@ def test_gauge_reading_sets_gas_pressure_to_gauge(model_text):
      ["[controller] estimate_step = 2.0", "must be in [0, 1]"]),
     ('law = "transient"', 'law = "transient"\nswitch_brake_time = nan',
      ["[controller] switch_brake_time = nan", "must be finite"]),
+    ('law = "transient"', 'law = "transient"\nstroke_guard = -0.01',
+     ["[controller] stroke_guard = -0.01", "must be in [0, 1]", "(m)"]),
+    ('law = "transient"', 'law = "transient"\nstroke_guard_hold = inf',
+     ["[controller] stroke_guard_hold = inf", "must be finite"]),
 ])
 def test_bad_values_get_one_line_errors(model_text, old, new, fragments):
     with pytest.raises(ModelFileError) as ei:

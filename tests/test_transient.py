@@ -172,6 +172,75 @@ def test_no_fallback_move_while_the_estimate_is_invalid(rig, law, step):
         assert int(cfg) == expected, valid
 
 
+def _off_target(law, X, cmd, away):
+    """X with the valves on configuration `cmd`, settled, tokens full; away: the law's own move
+    (a brake) put them there (1) or an override did (0)."""
+    X = X.copy()
+    L = law.layout.index
+    X[L("cmd")] = X[L("prev")] = float(cmd)
+    X[L("since")] = 1e3
+    X[L("tokens")] = law.d.burst
+    X[L("away")] = float(away)
+    return X
+
+
+def test_a_brake_returns_to_the_target_on_an_invalid_estimate(rig, law, step):
+    """A brake (the law's own move away from the target) is undone on an invalid estimate too,
+    healthy observer or not: the target is the paper law's last valid choice. Measured before
+    (a 2.9 Hz tone of 3 mm, docs/laws.md "The way back from a brake"): the estimate went
+    invalid during a brake to the narrow pipe and the valves stayed there, 4 -> 13 mm in 0.6 s.
+    After an override (away = 0: the firmware's safe valves) they still wait for a valid one."""
+    S, _ = _simulate(rig, law, step, 2000, f=4.5)
+    assert S[-1][law.layout.index("paper_pipe")] == 1  # the target above f_tr: wide
+    mod2 = law.paper.coefficient_vector()
+    ref = [0.0, rig.static_gauge_pressure]
+    nan = float("nan")
+    for p_m, healthy in ((rig.static_gauge_pressure, 1.0), (nan, 0.0)):
+        for away, expected in ((1, 1), (0, 0)):
+            X = _off_target(law, S[-1], 0, away)
+            st, cfg, diag = step(X, 4.5, 0.0, 0.0, p_m, ref, mod2, 1.0)
+            assert float(diag[0]) == healthy
+            assert int(cfg) == expected, (healthy, away)
+            if expected == 1:  # back on the target: no longer away
+                assert float(st[law.layout.index("away")]) == 0.0
+
+
+def test_the_stroke_guard_moves_to_the_safe_pipe_and_holds_it(rig, law, step):
+    """An LVDT reading beyond `stroke_guard` off the safe pipe: the safe pipe, on an invalid
+    estimate too, held `stroke_guard_hold`; on the safe pipe the guard does not fire (its
+    forced response cannot hold it there); off (0), the law's own choice."""
+    S, cfg = _simulate(rig, law, step, 2000, f=4.5)
+    assert cfg[-1] == 1  # wide, the target
+    mod2 = law.paper.coefficient_vector()
+    ref = [0.0, rig.static_gauge_pressure]
+    p = rig.static_gauge_pressure
+    G, L = law.d.guard, law.layout.index
+    assert G == rig.file.controller.stroke_guard > 0
+    X = _off_target(law, S[-1], 1, 0)
+    for x_m, valid, expected in ((0.9 * G, 1.0, 1), (1.1 * G, 0.0, 0), (-1.1 * G, 1.0, 0)):
+        st, c, _ = step(X, 4.5, valid, x_m, p, ref, mod2, 1.0)
+        assert int(c) == expected, (x_m, valid)
+    # held: back inside the guard, the safe pipe stays for the hold, then the law decides
+    Y = np.array(step(X, 4.5, 1.0, 1.1 * G, p, ref, mod2, 1.0)[0]).ravel()
+    assert Y[L("cmd")] == law.paper.safe and Y[L("away")] == 1.0
+    off = TransientLaw(rig, dataclasses.replace(law.cfg, stroke_guard=0.0)).step_function()
+    held, free = [], []
+    for _ in range(law.d.guard_hold + 50):
+        st, c, _ = step(Y, 4.5, 1.0, 0.0, p, ref, mod2, 1.0)
+        held.append(int(c))
+        free.append(int(off(Y, 4.5, 1.0, 0.0, p, ref, mod2, 1.0)[1]))  # the law without it
+        Y = np.array(st).ravel()
+    h = law.d.guard_hold - 1  # samples after the firing one
+    assert set(held[:h]) == {law.paper.safe} and 1 in free[:h]  # held against the law
+    assert held[h:] == free[h:]  # then the law's own choice
+    # on the safe pipe beyond the guard: no firing
+    Z = _off_target(law, S[-1], law.paper.safe, 0)
+    st, _, _ = step(Z, 4.5, 1.0, 1.5 * G, p, ref, mod2, 1.0)
+    assert float(st[L("guard")]) == 1e9
+    # off: the law's own choice, the wide pipe
+    assert int(off(X, 4.5, 1.0, 1.1 * G, p, ref, mod2, 1.0)[1]) == 1
+
+
 def test_rate_limit_and_law_choice_in_the_rig_loop(rig):
     rig = rig.with_valves(allow_closed=True)  # the third configuration, all valves shut
     sc = load_scenario(ROOT / "models" / "scenarios" / "fig8_base.toml")

@@ -84,6 +84,15 @@ class ControllerConfig:
                                          "target, moves away from it do not wait "
                                          "`estimate_settle` (the switch's free response is real "
                                          "and damping it is the law's purpose)")
+    stroke_guard: float = param("m", in_range(0.0, 1.0), default=0.015,
+                                doc="transient law: an LVDT reading farther than this from the "
+                                    "start-up reading, off the safe pipe, moves to the safe pipe "
+                                    "and holds it `stroke_guard_hold` (on any estimate, valid or "
+                                    "not, healthy observer or not): the energy sink when the "
+                                    "estimate or the observer fails at large stroke; 0: off")
+    stroke_guard_hold: float = param("s", in_range(0.0, 60.0), default=0.5,
+                                     doc="transient law: how long the stroke guard holds the "
+                                         "safe pipe before the law decides again")
     line_model: str = param("", one_of("describing", "small_signal"), default="describing",
                             doc="transient law: a physical (nonlinear) line's restriction in the "
                                 "law's model (observer, forced responses, free energies): "

@@ -28,6 +28,7 @@ class Timing:
     min_dwell: int  # paper law: shortest interval between two switches (floor(t fs + 0.5))
     estimate_settle: int  # transient law: no move away from the target after an estimate step
     switch_brake: int  # transient law: after a target change, brakes do not wait that long
+    guard_hold: int  # transient law: the stroke guard holds the safe pipe that long
     startup: int  # firmware: readings summed at power-on (>= 1)
     fw_recover: int  # firmware: clean samples with safe valves after a fault (>= 1)
 
@@ -41,7 +42,7 @@ class Timing:
         return cls(fs, delay, max(1, samples(c.horizon, fs)),
                    max(delay, samples(c.min_gap, fs), 1), samples(c.observer_recover_time, fs),
                    math.floor(c.min_dwell * fs + 0.5), samples(c.estimate_settle, fs),
-                   samples(c.switch_brake_time, fs),
+                   samples(c.switch_brake_time, fs), samples(c.stroke_guard_hold, fs),
                    max(1, samples(fw.startup_time, fs)),
                    max(1, samples(fw.recover_time, fs)))
 

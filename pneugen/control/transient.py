@@ -193,6 +193,8 @@ class TransientDesign:
     recover: int  # samples
     settle: int  # samples without a move away from the target after a step of the estimate
     switch_brake: int  # samples after a change of the target during which brakes do not wait
+    guard: float  # m: the stroke guard's level (0: off)
+    guard_hold: int  # samples the stroke guard holds the safe pipe
     token_rate: float  # tokens per sample
     burst: float
     x_limit: float  # plausible |LVDT deviation| (m)
@@ -321,7 +323,7 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
         row_scale=SCALE / W_SCALE, Qd=np.array([qx, qx, qx, qx, qw, qw]) * dt,
         Rm=np.array([var_x, var_p]), nis_alpha=min(1.0, dt / cfg.observer_nis_time),
         recover=tm.observer_recover, settle=tm.estimate_settle,
-        switch_brake=tm.switch_brake,
+        switch_brake=tm.switch_brake, guard=cfg.stroke_guard, guard_hold=tm.guard_hold,
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
         x_limit=sens.lvdt_range, p_limit=sens.pressure_range)
 
@@ -345,7 +347,7 @@ class StateLayout:
                "steady": [f"z{i}" for i in range(NZ)] + ["obs_age"],
                "shared": ["w0", "w1"]}[self.observer]
         return obs + ["dpa"] * self.describing + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                      "healthy_for", "f_last", "quiet"]
+                      "healthy_for", "f_last", "quiet", "guard", "away"]
 
     @property
     def size(self) -> int:
@@ -569,7 +571,8 @@ class TransientLaw:
         st += [0.0] * self.layout.describing  # dpa
         safe = float(self.paper.safe)
         st += self.paper.initial_state()
-        st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover), 0.0, 1e9]
+        st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover), 0.0, 1e9, 1e9,
+               0.0]
         return st
 
     # ------------------------------------------------------------------------------- the step
@@ -616,7 +619,9 @@ class TransientLaw:
         want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
                                   J_noise)
         want, f_last, quiet = self._after_step(g, f_hat, want, target)
-        command, track, acting = self._gate(g, want, target, valid, ready, healthy, applied)
+        want, guard, held = self._guard(g, want, x_meas, ref, ready)
+        command, track, acting, away = self._gate(g, want, target, valid, ready, healthy,
+                                                  applied, held)
         if self.shared:
             obs_next = [zu[4], zu[5]]
         elif self.observer == "steady":
@@ -628,7 +633,8 @@ class TransientLaw:
             obs_next.append(SC.low_pass(g["dpa"], zu[2] * SCALE[2], zu[3] * SCALE[2],
                                         self.d.schedule.alpha))
             self.m = self.d
-        state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for, f_last, quiet)
+        state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for, f_last, quiet,
+                                guard, away)
         return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
     def _keep(self, lvdt_check):
@@ -652,7 +658,7 @@ class TransientLaw:
         (z, None, ...); sharing the base-motion observer: (None, None, the scalars and the tone
         filter's w0, w1)."""
         names = ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                 "healthy_for", "f_last", "quiet"]
+                 "healthy_for", "f_last", "quiet", "guard", "away"]
         if self.shared:
             return None, None, {name: X[self.layout.index(name)] for name in names + ["w0", "w1"]}
         g = {name: X[self.layout.index(name)] for name in names}
@@ -849,6 +855,28 @@ class TransientLaw:
                          g["paper_since"] < self.d.switch_brake)
         return ca.if_else(ok, want, g["cmd"]), f, quiet
 
+    def _guard(self, g, want, x_meas, ref, ready):
+        """(want, samples since the stroke guard fired, held): the stroke guard. An LVDT reading
+        farther than `stroke_guard` from the start-up reading while the command is not the safe
+        pipe (the lowest resonance peak: the narrow pipe, whose free modes decay in about half
+        a second) moves to the safe pipe and holds it `stroke_guard_hold`; then the law decides
+        again. Why: between the wide pipe's resonance and the narrow one's (2.3-3.2 Hz on the
+        paper's rig) a switch leaves free energy in the wide configuration, which has almost no
+        damping (zeta 0.001); the estimate read from the LVDT then follows the ringing and the
+        observer is declared unhealthy, and the paper law's fallback does not brake. Measured
+        (docs/laws.md, "The stroke guard"): tones of 2.4-3 mm at 2.6-2.9 Hz ran to the end
+        stop. It fires only off the safe pipe, so the narrow pipe's own forced response (18.7
+        mm for a 3 mm tone at 3.2 Hz) cannot hold it there."""
+        d = self.d
+        if d.guard <= 0.0:
+            return want, g["guard"], False
+        safe = float(self.paper.safe)
+        fire = ca.logic_and(ca.logic_and(ca.fabs(x_meas - ref[0]) > d.guard, g["cmd"] != safe),
+                            ready > 0.5)
+        since = ca.if_else(fire, 0.0, ca.fmin(g["guard"] + 1.0, 1e9))
+        held = since < d.guard_hold
+        return ca.if_else(held, safe, want), since, held
+
     def _stay_away(self, J_stay, J_d, cmd, target):
         """The configuration kept when no move gains: the command, but away from the target only
         while it still removes free energy, J a horizon after a command would act below J when
@@ -860,25 +888,32 @@ class TransientLaw:
             return cmd
         return ca.if_else(ca.logic_or(cmd == target, J_stay < J_d), cmd, target)
 
-    def _gate(self, g, want, target, valid, ready, healthy, applied=-1.0):
+    def _gate(self, g, want, target, valid, ready, healthy, applied=-1.0, held=False):
         """(the command, [cmd, prev, since, tokens] next, the configuration acting over the next
-        sample): whether the move happens (gap, token bucket, a valid estimate). The command
-        state follows the configuration at the valves: the command, or `applied` (a valve mask)
-        where that is a configuration; a move there that the law did not command (an override)
-        costs no token, and the gap runs from it."""
+        sample, away next): whether the move happens (gap, token bucket, a valid estimate; held:
+        the stroke guard's move, on any estimate). The command state follows the configuration
+        at the valves: the command, or `applied` (a valve mask) where that is a configuration; a
+        move there that the law did not command (an override) costs no token, and the gap runs
+        from it. away: the valves are off the target by the law's own move (a brake, the
+        stroke guard), not by an override."""
         d = self.d
         cmd, since = g["cmd"], g["since"]
         tokens = ca.fmin(g["tokens"] + d.token_rate, d.burst)
         # a move away from the target keeps a token to come back with
-        need = ca.if_else(want == target, 1.0, 2.0)
+        need = ca.if_else(ca.logic_or(want == target, held), 1.0, 2.0)
         free = ca.logic_and(since >= d.gap, tokens >= need)
-        gate = ca.logic_and(ca.logic_and(valid > 0.5, ready > 0.5), free)
-        # the fallback to the paper's pipe: also only on a valid estimate, except out of the
-        # all-shut state (never left shut on an observer that cannot be trusted)
+        # a move on a valid estimate; the way back to the target from the law's own move away
+        # from it (a brake, the stroke guard) also on an invalid one: the target is then the
+        # paper law's last valid choice, and a brake left standing while the estimate is
+        # invalid puts the wrong pipe on the spring (a 2.9 Hz tone of 3 mm on the narrow pipe:
+        # 13 mm in 0.6 s). After an override (the firmware's safe valves) the valves wait for a
+        # valid estimate: the target may be stale.
+        back = ca.logic_and(ca.logic_and(want == target, cmd != target), g["away"] > 0.5)
+        ok = ca.logic_and(ca.logic_or(ca.logic_or(valid > 0.5, back), held), ready > 0.5)
+        # the fallback to the paper's pipe: also out of the all-shut state before the start-up
+        # reading (never left shut on an observer that cannot be trusted)
         shut = cmd >= d.n_pipes
-        gate = ca.if_else(healthy, gate,
-                          ca.logic_and(free, ca.logic_or(ca.logic_and(valid > 0.5, ready > 0.5),
-                                                         shut)))
+        gate = ca.logic_and(free, ca.if_else(healthy, ok, ca.logic_or(ok, shut)))
         switch = ca.logic_and(gate, want != cmd)
         command = ca.if_else(switch, want, cmd)
         a = applied_config(applied, [c.valves for c in d.configs])
@@ -888,7 +923,10 @@ class TransientLaw:
         since_n = ca.if_else(moved, 0.0, ca.fmin(since + 1.0, 1e9))
         tokens_n = ca.if_else(ca.logic_and(switch, cmd_n == want), tokens - 1.0, tokens)
         acting = ca.if_else(since_n >= d.delay, cmd_n, prev_n)
-        return command, [cmd_n, prev_n, since_n, tokens_n], acting
+        own = ca.logic_and(switch, cmd_n == want)
+        away = ca.if_else(moved, ca.if_else(ca.logic_and(own, want != target), 1.0, 0.0),
+                          g["away"])
+        return command, [cmd_n, prev_n, since_n, tokens_n], acting, away
 
     def _predict(self, zu, Pu, Pis, c1, s1, applied):
         """4. observer prediction to the next sample under the configuration that acts."""
