@@ -187,9 +187,9 @@ def _off_target(law, X, cmd, away):
 def test_a_brake_returns_to_the_target_on_an_invalid_estimate(rig, law, step):
     """A brake (the law's own move away from the target) is undone on an invalid estimate too,
     healthy observer or not: the target is the paper law's last valid choice. Measured before
-    (a 2.9 Hz tone of 3 mm, docs/laws.md "The way back from a brake"): the estimate went
-    invalid during a brake to the narrow pipe and the valves stayed there, 4 -> 13 mm in 0.6 s.
-    After an override (away = 0: the firmware's safe valves) they still wait for a valid one."""
+    (a 2.9 Hz tone of 3 mm, docs/laws.md "The way back from a brake, and a stroke guard"): the
+    estimate went invalid during a brake to the narrow pipe and the valves stayed there, 4 -> 13
+    mm in 0.6 s. After an override (away = 0: the firmware's safe valves) they still wait for a valid one."""
     S, _ = _simulate(rig, law, step, 2000, f=4.5)
     assert S[-1][law.layout.index("paper_pipe")] == 1  # the target above f_tr: wide
     mod2 = law.paper.coefficient_vector()

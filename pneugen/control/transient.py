@@ -864,9 +864,9 @@ class TransientLaw:
         paper's rig) a switch leaves free energy in the wide configuration, which has almost no
         damping (zeta 0.001); the estimate read from the LVDT then follows the ringing and the
         observer is declared unhealthy, and the paper law's fallback does not brake. Measured
-        (docs/laws.md, "The stroke guard"): tones of 2.4-3 mm at 2.6-2.9 Hz ran to the end
-        stop. It fires only off the safe pipe, so the narrow pipe's own forced response (18.7
-        mm for a 3 mm tone at 3.2 Hz) cannot hold it there."""
+        (docs/laws.md, "The way back from a brake, and a stroke guard"): tones of 2.4-3 mm at
+        2.6-2.9 Hz ran to the end stop. It fires only off the safe pipe, so the narrow pipe's
+        own forced response (18.7 mm for a 3 mm tone at 3.2 Hz) cannot hold it there."""
         d = self.d
         if d.guard <= 0.0:
             return want, g["guard"], False
