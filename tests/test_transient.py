@@ -458,3 +458,39 @@ def test_no_brake_move_before_the_filter_settles_after_a_step_of_the_estimate(tm
     assert sum(a < 0.2 for a in ages0) >= 5, ages0  # the failure this guards against
     assert all(a >= 0.2 - 1e-9 for a in ages), [a for a in ages if a < 0.2]
     assert moves < 0.75 * moves0, (moves, moves0)  # 49 against 79 when written
+
+
+TONE_NEAR_F_TR = """name = "pwnear_202_5"
+[excitation]
+kind = "piecewise"
+noise_variance = 5.0e-9
+seed = 56
+[[excitation.segment]]
+duration = 8.0
+amplitude = 2.9812e-03
+frequency = 2.924
+[loop]
+measured = "response"
+"""
+
+
+def test_a_large_tone_between_the_pipes_resonances_runs_to_its_end(tmp_path):
+    """`scripts/board_sweep.py` seed 202's `pwnear_202_5` (its first segment: 3 mm at 2.92 Hz,
+    between f_tr and the narrow pipe's resonance), no damping. Before the way back from a brake
+    on an invalid estimate the run left the height range at 4.5 s (the estimate went invalid
+    during a brake to the narrow pipe, 4 -> 13 mm in 0.6 s on it; the code before, on this
+    file: stopped at 4.481 s). Now it runs to its end, with the stroke guard off too. Close to
+    the range still (measured: peak 20.6 mm with the guard, 21.3 mm without, of +-25 mm): at
+    12-20 mm the estimate on y_hat reads 1.8-2.2 Hz, the target is the narrow pipe, on which the
+    guard does not fire (docs/laws.md, "The way back from a brake, and a stroke guard")."""
+    rig = load_rig(MODEL)
+    path = tmp_path / "near.toml"
+    path.write_text(TONE_NEAR_F_TR)
+    for guard in (rig.file.controller.stroke_guard, 0.0):
+        cfg = dataclasses.replace(rig.file.controller, stroke_guard=guard)
+        r = run_scenario(dataclasses.replace(rig, file=dataclasses.replace(rig.file,
+                                                                           controller=cfg)),
+                         load_scenario(path), ("adaptive:transient",),
+                         progress=False).results["adaptive:transient"]
+        assert r.stopped is None, (guard, r.stopped)
+        assert r.t[-1] == pytest.approx(8.0, abs=2e-3), guard
