@@ -405,15 +405,15 @@ def test_the_law_does_not_hold_a_configuration_away_from_the_target_for_good():
     assert rms < 1.3 * narrow, (rms, narrow)
 
 
-TONE_ABOVE_F_TR = """name = "tone_5p4"
+TONE = """name = "{name}"
 [excitation]
 kind = "piecewise"
 noise_variance = 5.0e-9
 seed = {seed}
 [[excitation.segment]]
-duration = 15.0
-amplitude = 1.27e-3
-frequency = 5.41
+duration = {duration}
+amplitude = {amplitude}
+frequency = {frequency}
 [loop]
 measured = "response"
 """
@@ -430,7 +430,8 @@ def _brakes_after_steps(tmp_path, settle: float, seed: int):
     cfg = dataclasses.replace(rig.file.controller, estimate_settle=settle, switch_brake_time=0.0)
     rig = dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg))
     path = tmp_path / f"tone_{seed}.toml"
-    path.write_text(TONE_ABOVE_F_TR.format(seed=seed))
+    path.write_text(TONE.format(name="tone_5p4", seed=seed, duration=15.0,
+                                 amplitude=1.27e-3, frequency=5.41))
     r = run_scenario(rig, load_scenario(path), ("adaptive:transient",),
                      progress=False).results["adaptive:transient"]
     f = np.nan_to_num(r.f_hat)
@@ -460,20 +461,6 @@ def test_no_brake_move_before_the_filter_settles_after_a_step_of_the_estimate(tm
     assert moves < 0.75 * moves0, (moves, moves0)  # 49 against 79 when written
 
 
-TONE_NEAR_F_TR = """name = "pwnear_202_5"
-[excitation]
-kind = "piecewise"
-noise_variance = 5.0e-9
-seed = 56
-[[excitation.segment]]
-duration = 8.0
-amplitude = 2.9812e-03
-frequency = 2.924
-[loop]
-measured = "response"
-"""
-
-
 def test_a_large_tone_between_the_pipes_resonances_runs_to_its_end(tmp_path):
     """`scripts/board_sweep.py` seed 202's `pwnear_202_5` (its first segment: 3 mm at 2.92 Hz,
     between f_tr and the narrow pipe's resonance), no damping. Before the way back from a brake
@@ -485,7 +472,8 @@ def test_a_large_tone_between_the_pipes_resonances_runs_to_its_end(tmp_path):
     guard does not fire (docs/laws.md, "The way back from a brake, and a stroke guard")."""
     rig = load_rig(MODEL)
     path = tmp_path / "near.toml"
-    path.write_text(TONE_NEAR_F_TR)
+    path.write_text(TONE.format(name="pwnear_202_5", seed=56, duration=8.0,
+                                 amplitude=2.9812e-3, frequency=2.924))
     for guard in (rig.file.controller.stroke_guard, 0.0):
         cfg = dataclasses.replace(rig.file.controller, stroke_guard=guard)
         r = run_scenario(dataclasses.replace(rig, file=dataclasses.replace(rig.file,

@@ -582,8 +582,8 @@ class TransientLaw:
         (Pa), ref: (x, p) of the start-up reading; ready: the start-up reading is in use.
         shared: the base-motion observer's update (`observer.ObserverUpdate`), required with
         `[controller] shared_observer`: the law then takes xi from it and w from its y through
-        the tone filter (`_tone_update`) instead of running its own filter (x_meas, p_meas and
-        ref are then unused). applied: the valve mask driven at this sample when it is not the
+        the tone filter (`_tone_update`) instead of running its own filter (x_meas and ref then
+        serve the stroke guard alone, p_meas nothing). applied: the valve mask driven at this sample when it is not the
         law's command (the firmware's safe valves during a fault): the command state then
         follows it (`_gate`); a mask that is no configuration (-1: the default) leaves the
         law's own command. lvdt_check: (f_lvdt, ok) of the board's LVDT cross-check
