@@ -625,6 +625,9 @@ def cmd_calibrate(args) -> int:
             print(f"{k:31s} {v:.5g} {err}   (start {fit.start[k]:.5g})")
         for k, why in fit.skipped.items():
             print(f"{k:31s} not fitted: {why}")
+        if fit.lvdt_offset is not None:
+            print(f"{'LVDT offset (removed from x)':31s} {fit.lvdt_offset[0]:.3g} m +- "
+                  f"{fit.lvdt_offset[1]:.2g}   (read at the recording's start, at rest)")
         print(f"residual rms: x {fit.residual_rms['x']:.3g} m, p_s {fit.residual_rms['p_s']:.3g} Pa;"
               f" {fit.iterations} iterations, {fit.seconds:.1f} s -> {args.out}")
         if not fit.converged:
@@ -653,7 +656,9 @@ def cmd_replay(args) -> int:
     else:
         print(f"x: rms {d['rms_x']:.3g} m, error {d['rms_error_x']:.3g} m "
               f"({100 * d['relative_error_x']:.1f} %); p_s: error {d['rms_error_p_s']:.3g} Pa "
-              f"({100 * d['relative_error_p_s']:.1f} % of its rms about the mean)")
+              f"({100 * d['relative_error_p_s']:.1f} % of its rms about the mean)"
+              + ("" if d["lvdt_offset"] is None else
+                 f"; LVDT offset {d['lvdt_offset']:.3g} m removed from x"))
     return 0
 
 

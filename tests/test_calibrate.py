@@ -238,6 +238,53 @@ def test_the_sprung_mass_is_identified_from_the_recordings_static_pressure():
     assert "identified from the recording's start" in text
 
 
+def test_the_lvdt_offset_is_read_at_the_records_start_and_removed():
+    """A record from rest with its LVDT 0.5 mm off (the recording's x is from the static
+    position): `lvdt_zero` reads the offset within its standard error (~1 um from 10 um of
+    noise) and the replay of the offset record is the clean record's; cut 2.5 s in (in motion)
+    nothing is read and the offset stays in the replay's error. Without the step a 0.5 mm
+    offset in the benchmark's fit record left its replay at 23 % of x's rms (docs/model.md)."""
+    rig = load_rig(PHYS)
+    t, y, yd, m = excitation(2, T=6.0, n_switch=2)
+    rec = synthesize(rig, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=2)
+    off = Recording(rec.t, rec.y, rec.x + 5e-4, rec.p_s, rec.valves)
+    zeroed, (b, se) = R.lvdt_zero(rig, off)
+    assert 0 < se < 5e-6 and abs(b - 5e-4) < 3 * se + 1e-6
+    assert np.max(np.abs(zeroed.x - (rec.x + 5e-4 - b))) < 1e-12
+    clean, offset = replay(rig, rec).to_json(), replay(rig, off).to_json()
+    assert offset["lvdt_offset"] == pytest.approx(b, abs=1e-12) and abs(clean["lvdt_offset"]) < 3 * se
+    assert offset["rms_error_x"] == pytest.approx(clean["rms_error_x"], rel=1e-3)
+    assert offset["rms_error_x"] < 0.05 * offset["rms_x"]
+    k = 2500
+    moving = Recording(off.t[k:] - off.t[k], off.y[k:], off.x[k:], off.p_s[k:], off.valves[k:])
+    assert R.lvdt_zero(rig, moving) == (moving, None)
+    r = replay(rig, moving)
+    assert r.lvdt_offset is None and r.rms_error_x > 0.5 * 5e-4
+
+
+def test_calibrate_reports_the_lvdt_offset_it_removed(tmp_path):
+    """`pneugen calibrate --json` on the model file's own record with its LVDT 0.4 mm off: the
+    offset it removed, with its standard error, and the file's narrow valve_C back within three
+    standard errors (the clean record's fit gives the same value to 1e-14 relative: it sees the
+    same x; without the step a 0.5 mm offset pulled the benchmark's narrow valve_C to 0.74e-9
+    for 3.25e-9, docs/model.md); the offset is not a model-file key (the board takes its own
+    zero at power-on)."""
+    rig = load_rig(PHYS)
+    t, y, yd, m = excitation(1, T=4.0, n_switch=2)
+    rec = synthesize(rig, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
+    path = tmp_path / "off.csv"
+    write_recording(path, Recording(rec.t, rec.y, rec.x + 4e-4, rec.p_s, rec.valves))
+    r = run_cli("calibrate", "--model", PHYS, "--recording", path, "--fit", "narrow.valve_C",
+                "--json", "--out", tmp_path / "off.toml", timeout=600)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    z = out["lvdt_offset"]
+    assert abs(z["value"] - 4e-4) < 3 * z["standard_error"] + 1e-6 and z["standard_error"] < 5e-6
+    C_n, se = C.current_value(rig, "narrow.valve_C"), out["standard_errors"]["narrow.valve_C"]
+    assert abs(out["parameters"]["narrow.valve_C"] - C_n) < 3 * se < 0.2 * C_n
+    assert "offset" not in (tmp_path / "off.toml").read_text()
+
+
 def _resonant_record(rig, cut: float):
     """A 1 mm tone at the narrow configuration's resonance (3.2 Hz) from rest for 4.5 s, the
     wide pipe opened at 3.8 s, the first `cut` s removed."""

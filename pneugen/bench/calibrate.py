@@ -1,6 +1,7 @@
 """Calibration benchmark: synthetic recordings from a rig whose parameters the fit does not know,
 fitted on one (60 s at 1 kHz with valve switches) and replayed on another (other excitation,
-other switch times); the laminar model's replay for comparison. Prints the numbers, writes the
+other switch times), both with the sensors' offsets (`SENSOR_OFFSETS`); the laminar model's
+replay for comparison. Prints the numbers, writes the
 recordings, the fitted model file and a JSON report.
 
     python -m pneugen.bench.calibrate [--out DIR] [--inertance]
@@ -21,12 +22,15 @@ from pathlib import Path
 import numpy as np
 
 from ..calibration.fit import calibrate, current_value, fitted_model_text
-from ..calibration.recording import read_recording, synthesize, write_recording
+from ..calibration.recording import Recording, read_recording, synthesize, write_recording
 from ..calibration.replay import replay
 from ..model.rigfile import DEFAULT_MODEL, load_rig, parse_rig
 from ..util import dumps, write_text
 
 PHYSICAL = DEFAULT_MODEL.parent / "nieto2011_physical.toml"
+# the rig's sensors (both recordings, one LVDT and one gauge): the LVDT reads 0.4 mm at the
+# static position, the gauge 1.5 kPa high (its [sensors] pressure_accuracy is 1.5 kPa)
+SENSOR_OFFSETS = (4e-4, 1500.0)  # m, Pa
 INERTIVE_SUBSTEPS = 4  # SDIRK3 steps per sample of an inertive truth's recordings
 # the "rig" the recordings come from: every fitted parameter off the model file's value
 TRUTH = {"narrow.valve_C": 3.25e-9, "wide.valve_C": 4.5e-8, "narrow.length": 0.625,
@@ -67,8 +71,9 @@ def run(out: Path, reuse: bool = False, n_windows: int = 6, inertance: bool = Fa
             recs[name] = read_recording(path, truth)
             continue
         t, y, yd, m = excitation(seed)
-        recs[name] = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed,
-                                substeps=sub)
+        r = synthesize(truth, t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=seed, substeps=sub)
+        recs[name] = Recording(r.t, r.y, r.x + SENSOR_OFFSETS[0], r.p_s + SENSOR_OFFSETS[1],
+                               r.valves)
         write_recording(path, recs[name])
     fit = calibrate(load_rig(start), recs["fit"], n_windows=n_windows)
     print(dumps(fit.to_json()), flush=True)
@@ -103,6 +108,10 @@ def main(argv=None) -> int:
         se = f["standard_errors"][k]
         print(f"  {k:31s} {v:.4g} " + (f"+- {se:.2g}" if se is not None else "(not identified)")
               + f"  (truth {r['truth'][k]:.4g}, start {f['start'][k]:.4g})")
+    z = f["lvdt_offset"]
+    if z is not None:
+        print(f"  LVDT offset (read at the start) {z['value']:.4g} m +- {z['standard_error']:.2g}"
+              f"  (truth {SENSOR_OFFSETS[0]:.4g})")
     for name, d in r["replay"].items():
         print(f"replay {name:20s} x: {100 * d['relative_error_x']:.1f} % of rms, p_s: "
               f"{100 * d['relative_error_p_s']:.1f} % of rms")

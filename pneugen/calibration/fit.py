@@ -47,6 +47,7 @@ from ..model.plant import SPRING_KEYS, inertive_pipes, physical_plant_expression
 from ..model import numeric as N
 from ..model.rigfile import Rig
 from .recording import Recording, openings, motion_and_noise
+from .replay import REST_TOLERANCE, lvdt_zero, start_samples
 
 RK4_STEP = 2  # samples of the 1 kHz record per RK4 step
 INTERVAL = 5  # RK4 steps per shooting interval
@@ -185,6 +186,7 @@ class FitResult:
     converged: bool = True  # IPOPT's convergence test passed (else: max_iter or the time limit)
     skipped: dict = field(default_factory=dict)  # default keys the record cannot fit: why
     status: str = "Solve_Succeeded"  # IPOPT's return status
+    lvdt_offset: tuple | None = None  # (m, its standard error) removed from x (`lvdt_zero`)
 
     def to_json(self) -> dict:
         se = {k: (v if math.isfinite(v) else None) for k, v in self.stderr.items()}
@@ -195,7 +197,9 @@ class FitResult:
                 "residual_rms": self.residual_rms,
                 "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
                 "iterations": self.iterations, "windows": self.windows,
-                "converged": self.converged, "status": self.status}
+                "converged": self.converged, "status": self.status,
+                "lvdt_offset": None if self.lvdt_offset is None else
+                {"value": self.lvdt_offset[0], "standard_error": self.lvdt_offset[1]}}
 
 
 def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float,
@@ -520,8 +524,8 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
               max_iter: int = 40, keep_mass: bool = False,
               time_limit: float = TIME_LIMIT) -> FitResult:
     """Fit `keys` (default `default_keys`) of `rig` to the recording (module doc), at the
-    sprung mass identified from its start (`identified_mass`; keep_mass: the model file's);
-    IPOPT stops after max_iter iterations or time_limit s, at its last iterate."""
+    sprung mass identified from its start (`identified_mass`; keep_mass: the model file's), on
+    its x with the LVDT's offset read there removed (`replay.lvdt_zero`); IPOPT stops after max_iter iterations or time_limit s, at its last iterate."""
     check_time_limit(time_limit)
     t0, c0 = time.perf_counter(), time.process_time()
     given = keys is not None
@@ -534,6 +538,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     keys = [k for k in keys if k not in skipped]
     _check_static(rig, rec)
     rig, mass = (rig, None) if keep_mass else identified_mass(rig, rec)
+    rec, zero = lvdt_zero(rig, rec)
     if not keys:
         raise PneugenError("the recording opens no pipe and no key is left to fit (record "
                            "switches of every pipe: README, \"Recording the rig\")")
@@ -577,12 +582,10 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
                      corr[np.ix_(perm, perm)], res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
                      len(pr.node_samples) - len(pr.starts), time.process_time() - c0,
-                     bool(S.stats()["success"]), skipped, str(S.stats()["return_status"]))
+                     bool(S.stats()["success"]), skipped, str(S.stats()["return_status"]), zero)
 
 
 STATIC_TOLERANCE = 0.5  # relative: the recording's mean p_s against the model's static pressure
-REST_TOLERANCE = 0.02  # relative: p_s's motion over the start window (the identified mass's
-# error is at most about this: a rig 5 % off its file's mass replayed at 177 %)
 
 
 class CalibrationWarning(UserWarning):
@@ -601,7 +604,7 @@ def identified_mass(rig: Rig, rec: Recording) -> tuple[Rig, tuple[float, float, 
     that window (`motion_and_noise`). A start that moves by more than REST_TOLERANCE of the
     pressure, or an implausible reading, keeps the model file's mass (None) with a
     CalibrationWarning: the record is still one to fit, at the file's load."""
-    n = max(2, min(len(rec.p_s), int(round(rig.file.firmware.startup_time / rec.dt))))
+    n = start_samples(rig, rec)
     p = float(np.mean(rec.p_s[:n]))
     motion, noise = motion_and_noise(rec.p_s[:n])
     kept = f"the model file's sprung_mass ({float(rig.M):g} kg) is kept"

@@ -7,11 +7,21 @@ record's first INIT_TIME by Gauss-Newton on the model itself (`initial_state`), 
 first samples: v from two samples of an LVDT with 0.1 mm of noise (the paper's is 70 um rms) is
 0.07 m/s off, a free oscillation of ~5 mm that the truth itself replayed at 12.9 % of x's rms
 (now 3.1 %, the noise alone 2.9 %); and a record that starts in motion had p_r = p_s, wrong by
-the line's pressure drop (260 % cut 5 s into the benchmark's record, now 0.3 %)."""
+the line's pressure drop (260 % cut 5 s into the benchmark's record, now 0.3 %).
+
+The LVDT's zero (`lvdt_zero`): a record that starts at rest (README, "Recording the rig") is
+at the static position there, where x is 0 by the recording's definition; what the LVDT reads
+there beyond the model's own response to the record's start is its offset, removed before the
+fit and the replay (as the board takes its start-up reading as its reference). A 0.5 mm offset
+left in the benchmark's fit record distorted the fit (narrow valve_C 0.73e-9 for 3.25e-9) and
+its replay missed both targets: 23 % of x's rms and 20 % of p_s's, against 3.3 % and 3.3 %
+without it. A pressure gauge's offset needs no such step: the sprung mass identified at the
+record's start takes it (a 1.5 kPa offset: 115.7 kg for 115.0, replayed at 2.8 % and 2.8 %)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -30,10 +40,12 @@ class ReplayResult:
     rms_p_s: float  # of the recorded p_s about its mean
     rms_error_x: float
     rms_error_p_s: float
+    lvdt_offset: float | None = None  # m, removed from the recorded x (`lvdt_zero`; None: not read)
 
     def to_json(self) -> dict:
         return {"rms_x": self.rms_x, "rms_error_x": self.rms_error_x,
                 "rms_error_p_s": self.rms_error_p_s, "rms_p_s": self.rms_p_s,
+                "lvdt_offset": self.lvdt_offset,
                 "relative_error_x": self.rms_error_x / self.rms_x,
                 "relative_error_p_s": self.rms_error_p_s / self.rms_p_s}
 
@@ -46,6 +58,37 @@ def plant_parameter(rig: Rig, valves: np.ndarray, dt: float = 1.0, delay: float 
     if rig.physical:
         return w
     return w[:, :-1] @ np.array([p.restriction for p in rig.pipes])
+
+
+REST_TOLERANCE = 0.02  # relative: p_s's motion over the start window (the identified mass's
+# error is at most about this: a rig 5 % off its file's mass replayed at 177 %)
+
+
+def start_samples(rig: Rig, rec: Recording) -> int:
+    """Samples of the record's start window: the board's `[firmware] startup_time`."""
+    return max(2, min(len(rec.p_s), int(round(rig.file.firmware.startup_time / rec.dt))))
+
+
+def starts_at_rest(rig: Rig, rec: Recording) -> bool:
+    """p_s moves over the start window by at most REST_TOLERANCE of its mean, beyond its noise."""
+    p = rec.p_s[:start_samples(rig, rec)]
+    return motion_and_noise(p)[0] <= REST_TOLERANCE * abs(float(np.mean(p)))
+
+
+def lvdt_zero(rig: Rig, rec: Recording, pl=None) -> tuple[Recording, tuple[float, float] | None]:
+    """(the record with the LVDT's offset removed from x, (the offset, its standard error) in m)
+    for a record that starts at rest (`starts_at_rest`), else (rec, None): the offset is the
+    mean over the start window of x minus the model's x from its equilibrium under the record's
+    y and valves there (what motion the start has; exact for the model's own record)."""
+    if not starts_at_rest(rig, rec):
+        return rec, None
+    pl = pl or plant(rig, rec.dt)
+    n = start_samples(rig, rec)
+    W = plant_parameter(rig, rec.valves[:n], rec.dt, rig.file.valves.delay)
+    r = rec.x[:n] - simulate_fixed(pl, rec.y[:n], rec.ydot()[:n], W)[:, 0]
+    b = float(np.mean(r))
+    motion, noise = motion_and_noise(r)
+    return replace(rec, x=rec.x - b), (b, math.hypot(noise / math.sqrt(n), motion))
 
 
 INIT_TIME = 0.3  # s: the record's start the initial state is fitted to
@@ -104,8 +147,11 @@ def initial_state(rig: Rig, rec: Recording, pl=None) -> np.ndarray:
 
 
 def replay(rig: Rig, rec: Recording) -> ReplayResult:
+    """The model driven by the record (module doc), against its x (the LVDT's offset removed,
+    `lvdt_zero`) and p_s."""
     p_atm = rig.file.rig.atmospheric_pressure
     pl = plant(rig, rec.dt)
+    rec, zero = lvdt_zero(rig, rec, pl)
     W = plant_parameter(rig, rec.valves, rec.dt, rig.file.valves.delay)
     xi = simulate_fixed(pl, rec.y, rec.ydot(), W, initial_state(rig, rec, pl))
     x, p = xi[:, 0], xi[:, 2] - p_atm
@@ -114,4 +160,4 @@ def replay(rig: Rig, rec: Recording) -> ReplayResult:
         return float(np.sqrt(np.mean(a**2)))
 
     return ReplayResult(rec.t, x, p, rms(rec.x), rms(rec.p_s - rec.p_s.mean()), rms(x - rec.x),
-                        rms(p - rec.p_s))
+                        rms(p - rec.p_s), None if zero is None else zero[0])
