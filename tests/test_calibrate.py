@@ -241,8 +241,9 @@ def test_the_sprung_mass_is_identified_from_the_recordings_static_pressure():
 def test_the_lvdt_offset_is_read_at_the_records_start_and_removed():
     """A record from rest with its LVDT 0.5 mm off (the recording's x is from the static
     position): `lvdt_zero` reads the offset within its standard error (~1 um from 10 um of
-    noise) and the replay of the offset record is the clean record's; cut 2.5 s in (in motion)
-    nothing is read and the offset stays in the replay's error. Without the step a 0.5 mm
+    noise) and the replay of the offset record is the clean record's; cut 2.5 s in (in motion:
+    p_s moves, or with the wide pipe open only x) nothing is read and the offset stays in the
+    replay's error. Without the step a 0.5 mm
     offset in the benchmark's fit record left its replay at 23 % of x's rms (docs/model.md)."""
     rig = load_rig(PHYS)
     t, y, yd, m = excitation(2, T=6.0, n_switch=2)
@@ -260,6 +261,10 @@ def test_the_lvdt_offset_is_read_at_the_records_start_and_removed():
     assert R.lvdt_zero(rig, moving) == (moving, None)
     r = replay(rig, moving)
     assert r.lvdt_offset is None and r.rms_error_x > 0.5 * 5e-4
+    # the wide pipe open throughout: cut 2.5 s in, p_s is quiet (0.3 % of its mean) but x is not
+    wide = synthesize(rig, t, y, yd, np.full(len(t), 2), noise_x=1e-5, noise_p=100.0, seed=2)
+    cut = Recording(wide.t[k:] - wide.t[k], wide.y[k:], wide.x[k:], wide.p_s[k:], wide.valves[k:])
+    assert R.starts_at_rest(rig, cut) and R.lvdt_zero(rig, cut) == (cut, None)
 
 
 def test_calibrate_reports_the_lvdt_offset_it_removed(tmp_path):

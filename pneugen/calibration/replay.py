@@ -77,17 +77,23 @@ def starts_at_rest(rig: Rig, rec: Recording) -> bool:
 
 def lvdt_zero(rig: Rig, rec: Recording, pl=None) -> tuple[Recording, tuple[float, float] | None]:
     """(the record with the LVDT's offset removed from x, (the offset, its standard error) in m)
-    for a record that starts at rest (`starts_at_rest`), else (rec, None): the offset is the
-    mean over the start window of x minus the model's x from its equilibrium under the record's
-    y and valves there (what motion the start has; exact for the model's own record)."""
+    for a record that starts at rest, else (rec, None): the offset is the mean over the start
+    window of x minus the model's x from its equilibrium under the record's y and valves there
+    (what motion the start has; exact for the model's own record). At rest: p_s quiet
+    (`starts_at_rest`) and that difference moving by at most the LVDT's static accuracy
+    (`[sensors] lvdt_accuracy`) beyond its noise; with the wide pipe open a record cut 2.5 s
+    into the benchmark's excitation has p_s within 0.3 % while x swings by 2 mm, which read as a
+    2 mm offset before this test."""
     if not starts_at_rest(rig, rec):
         return rec, None
     pl = pl or plant(rig, rec.dt)
     n = start_samples(rig, rec)
     W = plant_parameter(rig, rec.valves[:n], rec.dt, rig.file.valves.delay)
     r = rec.x[:n] - simulate_fixed(pl, rec.y[:n], rec.ydot()[:n], W)[:, 0]
-    b = float(np.mean(r))
     motion, noise = motion_and_noise(r)
+    if motion > rig.file.sensors.lvdt_accuracy:  # x moves there beyond the model's response
+        return rec, None
+    b = float(np.mean(r))
     return replace(rec, x=rec.x - b), (b, math.hypot(noise / math.sqrt(n), motion))
 
 
