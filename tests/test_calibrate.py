@@ -102,6 +102,11 @@ def test_the_laminar_model_calibrates_on_a_physical_record(model_text):
     rec = synthesize(load_rig(PHYS), t, y, yd, m, noise_x=1e-5, noise_p=100.0, seed=1)
     fit = C.calibrate(lam, rec)
     assert fit.converged
+    # its damping and its wide restriction end at the floors of their variables (50 N s/m and
+    # 1e-5 m^5/(N s), times e^-3): flagged, not fitted values
+    low = {"damping": "lower", "wide.restriction": "lower"}
+    assert fit.at_bound == low and fit.to_json()["at_bound"] == low
+    assert fit.values["damping"] == pytest.approx(50.0 * np.exp(-C.ETA_MAX), rel=1e-3)
     r = replay(parse_rig(C.fitted_model_text(model_text, fit.values)), rec)
     assert r.rms_error_x <= 0.10 * r.rms_x and r.rms_error_p_s <= 0.15 * r.rms_p_s
 
@@ -114,6 +119,7 @@ def test_calibration_recovers_a_rig_it_does_not_know(tmp_path):
     from pneugen.bench.calibrate import run
 
     r = run(tmp_path)
+    assert r["fit"]["at_bound"] == {"friction": "lower"}  # the truth has none: at its floor
     fit = r["replay"]["fitted"]
     assert fit["relative_error_x"] <= 0.10 and fit["relative_error_p_s"] <= 0.15
     assert r["replay"]["laminar (paper)"]["relative_error_x"] > fit["relative_error_x"]
@@ -181,6 +187,16 @@ def test_fitted_valve_delay_goes_to_the_valves_table(model_text):
     bare = "\n".join(ln for ln in PHYS.read_text().split("\n")
                      if not ln.startswith(("[valves]", "delay", "travel", "allow_closed")))
     assert parse_rig(C.fitted_model_text(bare, {C.DELAY_KEY: 0.02})).file.valves.delay == 0.02
+
+
+def test_a_value_at_a_bound_of_its_variable_is_flagged():
+    """`_at_bounds`: a parameter within AT_BOUND of either bound of its IPOPT variable (the
+    delay's too) is flagged with the side; one inside is not."""
+    lo, hi = np.array([-3.0, -3.0, -1.0]), np.array([3.0, 0.5, 9.0])
+    par = np.array([-3.0 + 1e-4, 0.5 - 1e-4, 2.0])
+    assert C._at_bounds(["friction", "polytropic_exponent", C.DELAY_KEY], par, lo, hi) == {
+        "friction": "lower", "polytropic_exponent": "upper"}
+    assert C._at_bounds(["damping"], np.array([-2.9]), lo[:1], hi[:1]) == {}
 
 
 def test_a_fitted_value_stays_in_its_keys_documented_range():

@@ -106,7 +106,9 @@ def main(argv=None) -> int:
     print(f"fit: {f['seconds']:.1f} s, {f['iterations']} iterations, {f['windows']} windows")
     for k, v in f["parameters"].items():
         se = f["standard_errors"][k]
-        print(f"  {k:31s} {v:.4g} " + (f"+- {se:.2g}" if se is not None else "(not identified)")
+        side = f["at_bound"].get(k)
+        print(f"  {k:31s} {v:.4g} " + (f"at its {side} bound" if side else
+                                        f"+- {se:.2g}" if se is not None else "(not identified)")
               + f"  (truth {r['truth'][k]:.4g}, start {f['start'][k]:.4g})")
     z = f["lvdt_offset"]
     if z is not None:

@@ -187,6 +187,7 @@ class FitResult:
     skipped: dict = field(default_factory=dict)  # default keys the record cannot fit: why
     status: str = "Solve_Succeeded"  # IPOPT's return status
     lvdt_offset: tuple | None = None  # (m, its standard error) removed from x (`lvdt_zero`)
+    at_bound: dict = field(default_factory=dict)  # key: "lower" / "upper" (`_at_bounds`)
 
     def to_json(self) -> dict:
         se = {k: (v if math.isfinite(v) else None) for k, v in self.stderr.items()}
@@ -199,7 +200,8 @@ class FitResult:
                 "iterations": self.iterations, "windows": self.windows,
                 "converged": self.converged, "status": self.status,
                 "lvdt_offset": None if self.lvdt_offset is None else
-                {"value": self.lvdt_offset[0], "standard_error": self.lvdt_offset[1]}}
+                {"value": self.lvdt_offset[0], "standard_error": self.lvdt_offset[1]},
+                "at_bound": self.at_bound}
 
 
 def interval_function(rig: Rig, keys: list[str], theta0: np.ndarray, dt: float,
@@ -512,6 +514,25 @@ def _bounds(nx_nodes: int, eta: tuple[np.ndarray, np.ndarray], delay: tuple[floa
     return np.vstack([lo, hi])
 
 
+AT_BOUND = 1e-3  # of eta (a relative 0.1 % of the value; 10 us of the delay): at a bound
+
+
+def _at_bounds(keys: list[str], par: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict:
+    """{key: "lower" or "upper"} for the fitted parameters that end at a bound of their IPOPT
+    variable (a factor exp(ETA_MAX) from the start, the key's documented range, the delay's
+    [0, 0.1] s): the record asks for a value beyond it, so the value is the bound's, not the
+    record's, and its standard error (the curvature there) does not say how well it is known.
+    E.g. the benchmark's friction (truth 0: at its floor, 5 N e^-3 = 0.249 N) and the laminar
+    model's damping on the physical rig's 8 s record (50 e^-3 = 2.49 N s/m)."""
+    out = {}
+    for k, v, a, b in zip(keys, par, lo, hi):
+        if v - a <= AT_BOUND:
+            out[k] = "lower"
+        elif b - v <= AT_BOUND:
+            out[k] = "upper"
+    return out
+
+
 def check_time_limit(time_limit: float) -> None:
     """A time limit within TIME_LIMIT_RANGE, else one line (before any work)."""
     lo, hi = TIME_LIMIT_RANGE
@@ -568,6 +589,7 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
     d = delay[0] + DELAY_SCALE * par[-1] if delay[1] else delay[0]
     fitted = dict(zip(pkeys, theta0 * np.exp(par[:len(pkeys)])), **({DELAY_KEY: d} if delay[1] else {}))
     X = pr.off[:, None] + pr.scale[:, None] * z[:nz].reshape(pr.nx, nn, order="F")
+    at = _at_bounds(pkeys + [DELAY_KEY] * int(delay[1]), par, lb[nz:], ub[nz:])
     sd, corr = _standard_errors(Phi, pr, X, par, delay, d)
     unit = np.append(np.abs(theta0) * np.exp(par[:len(pkeys)]), [DELAY_SCALE] * int(delay[1]))
     se = dict(zip(pkeys + [DELAY_KEY] * int(delay[1]), unit * sd))
@@ -582,7 +604,8 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
                      corr[np.ix_(perm, perm)], res,
                      time.perf_counter() - t0, int(S.stats()["iter_count"]),
                      len(pr.node_samples) - len(pr.starts), time.process_time() - c0,
-                     bool(S.stats()["success"]), skipped, str(S.stats()["return_status"]), zero)
+                     bool(S.stats()["success"]), skipped, str(S.stats()["return_status"]), zero,
+                     at)
 
 
 STATIC_TOLERANCE = 0.5  # relative: the recording's mean p_s against the model's static pressure
