@@ -12,6 +12,11 @@ A case is configuration:frequency (configuration: the law's index, 0 = the first
 amplitudes in mm. The linear observer's error at a given stroke is what the plant's
 nonlinearity (the gas law and the effective area at a large spring deflection) adds, times
 the configuration's |Y/X| near its resonance: y_hat = x - deflection.
+
+--ekf adds a prototype (measured, not shipped): an extended Kalman filter on the same nonlinear
+plant (`sim.plant`'s rhs, RK4 at four steps per sample, its Jacobian from CasADi; y as the
+board observer's integrated white noise, `[estimator] observer_base_noise`; the board
+observer's measurement variances), its y_hat error in the last column.
 """
 
 from __future__ import annotations
@@ -20,10 +25,12 @@ import argparse
 import sys
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's pneugen
 
+from pneugen.control import observer as OB  # noqa: E402
 from pneugen.control.board import BoardFront  # noqa: E402
 from pneugen.control.laws import loop_law  # noqa: E402
 from pneugen.errors import PneugenError  # noqa: E402
@@ -54,7 +61,48 @@ def _amplitudes(text: str) -> list[float]:
     return a
 
 
-def one(rig, law, k: int, f: float, A: float) -> dict:
+def ekf_step(pl, C_r: float, dt: float) -> ca.Function:
+    """z = (x, v, p_s, p_r, y, ydot) one sample ahead (RK4, 4 steps) and its Jacobian."""
+    z = ca.SX.sym("z", 6)
+
+    def fc(z):
+        return ca.vertcat(pl.rhs(z[:4], ca.vertcat(z[4], z[5]), C_r), z[5], 0)
+    h, zz = dt / 4, z
+    for _ in range(4):
+        k1 = fc(zz)
+        k2 = fc(zz + h / 2 * k1)
+        k3 = fc(zz + h / 2 * k2)
+        zz = zz + h / 6 * (k1 + 2 * k2 + 2 * k3 + fc(zz + h * k3))
+    return ca.Function("ekf_step", [z], [zz, ca.jacobian(zz, z)])
+
+
+def ekf_y_hat(rig, restrictions, k: int, x: np.ndarray, p_abs: np.ndarray) -> np.ndarray:
+    """The prototype EKF's y_hat (module doc) from x and the absolute p_s."""
+    cfg, pl = rig.estimator, plant(rig, 1.0 / rig.estimator.sample_rate)
+    dt = 1.0 / cfg.sample_rate
+    F = ekf_step(pl, restrictions[k], dt)
+    Rm = OB.design(rig, restrictions, cfg).Rm
+    R = np.diag([Rm[0] * 1e-6, Rm[1] * 1e6])  # mm^2, kPa^2 -> SI
+    Q = np.zeros((6, 6))
+    Q[:4, :4] = np.diag([1e-12, 1e-10, 1.0, 1.0]) * dt  # a little model noise on the rig's states
+    Q[4:, 4:] = cfg.observer_base_noise * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    H = np.zeros((2, 6))
+    H[0, 0] = H[1, 2] = 1.0
+    z = np.concatenate([np.asarray(pl.x0, float), [0.0, 0.0]])
+    P = np.diag([1e-6, 1e-4, 1e6, 1e6, 1e-6, 1e-4])
+    out = np.empty(len(x))
+    for i in range(len(x)):
+        K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+        z = z + K @ (np.array([x[i], p_abs[i]]) - H @ z)
+        P = (np.eye(6) - K @ H) @ P
+        out[i] = z[4]
+        zn, J = F(z)
+        z, J = np.array(zn).ravel(), np.array(J)
+        P = J @ P @ J.T + Q
+    return out
+
+
+def one(rig, law, k: int, f: float, A: float, ekf: bool = False) -> dict:
     """The statistics of one tone (module doc)."""
     cfg = rig.estimator
     dt = 1.0 / cfg.sample_rate
@@ -67,8 +115,12 @@ def one(rig, law, k: int, f: float, A: float) -> dict:
     s = t > SETTLE
     f_hat, valid = o[0][s], o[1][s] > 0.5
     err = f_hat[valid] / f - 1.0
-    return {"stroke_mm": float(np.abs(x[s]).max() * 1e3),
-            "y_hat_error": float(np.sqrt(np.mean((o[-1][s] - y[s]) ** 2) / np.mean(y[s] ** 2))),
+
+    def rel(y_hat):
+        return float(np.sqrt(np.mean((y_hat[s] - y[s]) ** 2) / np.mean(y[s] ** 2)))
+    e = rel(ekf_y_hat(rig, law.restrictions, k, x, X[:, 2])) if ekf else float("nan")
+    return {"stroke_mm": float(np.abs(x[s]).max() * 1e3), "y_hat_error": rel(o[-1]),
+            "ekf_y_hat_error": e,
             "f_median_error": float(np.median(err)) if err.size else float("nan"),
             "f_p95_abs_error": float(np.percentile(np.abs(err), 95)) if err.size else float("nan"),
             "valid": float(valid.mean())}
@@ -79,6 +131,7 @@ def main() -> int:
     ap.add_argument("--model", help="model file (default: models/nieto2011.toml)")
     ap.add_argument("--cases", default="0:2.9,0:2.0,1:2.4,1:3.5")
     ap.add_argument("--amplitudes", default="0.3,1,2,3")
+    ap.add_argument("--ekf", action="store_true", help="add the prototype EKF's y_hat error")
     a = ap.parse_args()
     try:
         rig = load_rig(a.model)
@@ -88,13 +141,15 @@ def main() -> int:
         ap.error(str(e))
     except ValueError as e:
         ap.error(f"--cases/--amplitudes: {e}")
-    print("configuration  f (Hz)  A (mm)  stroke (mm)  y_hat error  f_hat median  p95 |err|  valid")
+    print("configuration  f (Hz)  A (mm)  stroke (mm)  y_hat error  f_hat median  p95 |err|  valid"
+          + "  EKF y_hat error" * a.ekf)
     for k, f in cases:
         for A in amps:
-            r = one(rig, law, k, f, A)
+            r = one(rig, law, k, f, A, a.ekf)
             print(f"{k:13d}  {f:6.2f}  {A * 1e3:6.2f}  {r['stroke_mm']:11.1f}  "
                   f"{100 * r['y_hat_error']:9.1f} %  {100 * r['f_median_error']:+10.2f} %  "
-                  f"{100 * r['f_p95_abs_error']:7.2f} %  {r['valid']:5.2f}", flush=True)
+                  f"{100 * r['f_p95_abs_error']:7.2f} %  {r['valid']:5.2f}"
+                  + (f"  {100 * r['ekf_y_hat_error']:13.1f} %" if a.ekf else ""), flush=True)
     return 0
 
 
