@@ -119,7 +119,8 @@ def test_calibration_recovers_a_rig_it_does_not_know(tmp_path):
     from pneugen.bench.calibrate import run
 
     r = run(tmp_path)
-    assert r["fit"]["at_bound"] == {"friction": "lower"}  # the truth has none: at its floor
+    # the truth has no friction (at its floor, 5 N e^-3) and n = 1, the lower end of n's range
+    assert r["fit"]["at_bound"] == {"friction": "lower", "polytropic_exponent": "lower"}
     fit = r["replay"]["fitted"]
     assert fit["relative_error_x"] <= 0.10 and fit["relative_error_p_s"] <= 0.15
     assert r["replay"]["laminar (paper)"]["relative_error_x"] > fit["relative_error_x"]

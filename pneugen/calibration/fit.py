@@ -520,9 +520,10 @@ AT_BOUND = 1e-3  # of eta (a relative 0.1 % of the value; 10 us of the delay): a
 def _at_bounds(keys: list[str], par: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict:
     """{key: "lower" or "upper"} for the fitted parameters that end at a bound of their IPOPT
     variable (a factor exp(ETA_MAX) from the start, the key's documented range, the delay's
-    [0, 0.1] s): the record asks for a value beyond it, so the value is the bound's, not the
-    record's, and its standard error (the curvature there) does not say how well it is known.
-    E.g. the benchmark's friction (truth 0: at its floor, 5 N e^-3 = 0.249 N) and the laminar
+    [0, 0.1] s): the record asks for a value at or beyond it, so the value is the bound's, not
+    the record's, and its standard error (the curvature there) does not say how well it is
+    known. E.g. the benchmark's friction (truth 0: at its floor, 5 N e^-3 = 0.249 N) and n
+    (truth 1, the lower end of its range), and the laminar
     model's damping on the physical rig's 8 s record (50 e^-3 = 2.49 N s/m)."""
     out = {}
     for k, v, a, b in zip(keys, par, lo, hi):
