@@ -623,7 +623,7 @@ def cmd_calibrate(args) -> int:
             se = fit.stderr[k]
             err = f"+- {se:.2g}" if math.isfinite(se) else "(not identified by the record)"
             side = fit.at_bound.get(k)
-            if side:  # the record asks for a value beyond the bound: the bound's, not the record's
+            if side:  # the bound's value, not the record's (`fit._at_bounds`)
                 err = f"at its {side} bound (the record asks for a value at or beyond it)"
             print(f"{k:31s} {v:.5g} {err}   (start {fit.start[k]:.5g})")
         for k, why in fit.skipped.items():

@@ -137,10 +137,12 @@ def main() -> int:
         rig = load_rig(a.model)
         law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
         cases, amps = _cases(a.cases, len(law.restrictions)), _amplitudes(a.amplitudes)
-    except PneugenError as e:
-        ap.error(str(e))
+    except PneugenError as e:  # one line, exit 2
+        print(f"observer_stroke.py: error: {e}", file=sys.stderr)
+        return 2
     except ValueError as e:
-        ap.error(f"--cases/--amplitudes: {e}")
+        print(f"observer_stroke.py: error: --cases/--amplitudes: {e}", file=sys.stderr)
+        return 2
     print("configuration  f (Hz)  A (mm)  stroke (mm)  y_hat error  f_hat median  p95 |err|  valid"
           + "  EKF y_hat error" * a.ekf)
     for k, f in cases:

@@ -2,6 +2,9 @@
 pressure and the valve state, so that the frequency estimator does not follow the free ringing."""
 
 import dataclasses
+import importlib.util
+import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
@@ -18,7 +21,7 @@ from pneugen.sim.loop import board_front, controller_reference, fixed_schedule, 
 from pneugen.sim.run import format_table, run_scenario
 from pneugen.sim.scenario import load_scenario
 
-from .helpers import ROOT
+from .helpers import ROOT, assert_one_line_error
 
 SCEN = ROOT / "models" / "scenarios"
 
@@ -295,3 +298,34 @@ def test_shared_law_sees_a_wrong_frequency(rig):
     a tone at 4.5 Hz read at an estimate of 2 Hz is not explained: unhealthy."""
     _, rows = _shared_loop(rig, 4.5, 1500, f_hat=2.0)
     assert np.mean(rows[500:, 6]) < 0.2
+
+
+def _observer_stroke(*args):
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "observer_stroke.py"), *args],
+                          capture_output=True, text=True, timeout=600, cwd=ROOT)
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--cases", "5:2.9"], "configuration in 0..1"),
+    (["--cases", "0:99"], "frequency 0.2-25 Hz"),
+    (["--amplitudes", "x"], "--amplitudes"),
+    (["--amplitudes", "50"], "(0, 20] mm"),
+    (["--model", "/nonexistent.toml"], "nonexistent"),
+])
+def test_observer_stroke_refuses_bad_input_in_one_line(args, fragment):
+    assert_one_line_error(_observer_stroke(*args), fragment, code=2)
+
+
+def test_the_linear_observer_loses_y_at_large_stroke_and_the_prototype_ekf_does_not():
+    """docs/laws.md, "The observer at large stroke": a 2 mm tone at 2.9 Hz on the narrow pipe
+    (8.6 mm of stroke) in open loop: the board's linear observer reconstructs y within 39 %
+    (3 % at 0.3 mm), the prototype EKF on the nonlinear plant within 1.5 %."""
+    spec = importlib.util.spec_from_file_location("observer_stroke",
+                                                  ROOT / "scripts" / "observer_stroke.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rig = mod.load_rig(None)
+    law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
+    r = mod.one(rig, law, 0, 2.9, 2e-3, ekf=True)
+    assert r["stroke_mm"] > 8.0
+    assert r["y_hat_error"] > 0.25 and r["ekf_y_hat_error"] < 0.03, r

@@ -547,7 +547,8 @@ def calibrate(rig: Rig, rec: Recording, keys: list[str] | None = None, n_windows
               time_limit: float = TIME_LIMIT) -> FitResult:
     """Fit `keys` (default `default_keys`) of `rig` to the recording (module doc), at the
     sprung mass identified from its start (`identified_mass`; keep_mass: the model file's), on
-    its x with the LVDT's offset read there removed (`replay.lvdt_zero`); IPOPT stops after max_iter iterations or time_limit s, at its last iterate."""
+    its x with the LVDT's offset read there removed (`replay.lvdt_zero`); IPOPT stops after
+    max_iter iterations or time_limit s, at its last iterate."""
     check_time_limit(time_limit)
     t0, c0 = time.perf_counter(), time.process_time()
     given = keys is not None
