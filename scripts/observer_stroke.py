@@ -6,14 +6,16 @@ the peak stroke, y_hat's rms error relative to y's rms, the estimate's median er
 95th percentile of |error| over the valid samples, and the valid fraction.
 
     python scripts/observer_stroke.py [--model FILE] [--cases 0:2.9,1:2.4]
-        [--amplitudes 0.3,1,2,3]
+        [--amplitudes 0.3,1,2,3] [--prediction linear|nonlinear] [--ekf]
 
 A case is configuration:frequency (configuration: the law's index, 0 = the first pipe);
-amplitudes in mm. The linear observer's error at a given stroke is what the plant's
+amplitudes in mm. --prediction: the observer's `[estimator] observer_prediction` (default:
+the model file's). The linear prediction's error at a given stroke is what the plant's
 nonlinearity (the gas law and the effective area at a large spring deflection) adds, times
-the configuration's |Y/X| near its resonance: y_hat = x - deflection.
+the configuration's |Y/X| near its resonance: y_hat = x - deflection; the nonlinear
+prediction carries Eq. (1)'s remainder (`control.observer`).
 
---ekf adds a prototype (measured, not shipped): an extended Kalman filter on the same nonlinear
+--ekf adds a prototype (measured, not shipped; the nonlinear prediction does better for less): an extended Kalman filter on the same nonlinear
 plant (`sim.plant`'s rhs, RK4 at four steps per sample, its Jacobian from CasADi; y as the
 board observer's integrated white noise, `[estimator] observer_base_noise`; the board
 observer's measurement variances), its y_hat error in the last column.
@@ -22,6 +24,7 @@ observer's measurement variances), its y_hat error in the last column.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -59,6 +62,14 @@ def _amplitudes(text: str) -> list[float]:
     if any(not (0.0 < v <= 0.02) for v in a):
         raise ValueError(f"{text!r}: amplitudes in (0, 20] mm")
     return a
+
+
+def with_prediction(rig, prediction: str | None):
+    """The rig with `[estimator] observer_prediction` set (None: as it is)."""
+    if prediction is None:
+        return rig
+    est = dataclasses.replace(rig.file.estimator, observer_prediction=prediction)
+    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, estimator=est))
 
 
 def ekf_step(pl, C_r: float, dt: float) -> ca.Function:
@@ -131,10 +142,12 @@ def main() -> int:
     ap.add_argument("--model", help="model file (default: models/nieto2011.toml)")
     ap.add_argument("--cases", default="0:2.9,0:2.0,1:2.4,1:3.5")
     ap.add_argument("--amplitudes", default="0.3,1,2,3")
+    ap.add_argument("--prediction", choices=("linear", "nonlinear"),
+                    help="the observer's prediction (default: the model file's)")
     ap.add_argument("--ekf", action="store_true", help="add the prototype EKF's y_hat error")
     a = ap.parse_args()
     try:
-        rig = load_rig(a.model)
+        rig = with_prediction(load_rig(a.model), a.prediction)
         law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
         cases, amps = _cases(a.cases, len(law.restrictions)), _amplitudes(a.amplitudes)
     except PneugenError as e:  # one line, exit 2

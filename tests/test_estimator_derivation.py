@@ -338,3 +338,54 @@ def test_local_chirp_kernels_remove_the_harmonic_bias_on_a_chirp():
         h = 1e-6
         fd = [(_window_estimates(des, Y, r_L + s * h)[0] * 2 * math.pi) ** 2 for s in (1, -1)]
         np.testing.assert_allclose(dx, (fd[0] - fd[1]) / (2 * h), rtol=1e-4)
+
+
+# ------------------------------------------------------------------ the offset-blind kernels
+def test_constant_blind_annihilators_cancel_a_constant():
+    """D[(ann y) / b(t)]: the harmonic's annihilates A sin(w t + phi) + c exactly; the local
+    chirp's annihilates c exactly and the chirp plus c to first order in r, as its own does."""
+    c = sp.Symbol("c", real=True)
+    h = D.constant_blind(D.harmonic_annihilator())
+    (w2,) = h.unknowns
+    assert h.order == 3 and sp.expand(h.ode - sp.diff(D.harmonic_annihilator().ode, t)) == 0
+    res = h.ode.subs({D.y(t): A * sp.sin(w * t + ph) + c, w2: w**2}).doit()
+    assert sp.simplify(res) == 0
+    loc = D.constant_blind(D.local_chirp_annihilator())
+    (r,), (w2,) = loc.known, loc.unknowns
+    assert loc.order == 3 and loc.centred
+    assert sp.expand(loc.ode.subs(D.y(t), c).doit()) == 0
+    wv = sp.Symbol("w", positive=True)
+    y = A * sp.sin(ph + wv * t + r * wv / 2 * t**2) + c
+    res = loc.ode.subs({D.y(t): y, w2: wv**2}).doit()
+    assert sp.simplify(sp.series(res, r, 0, 2).removeO()) == 0
+    plain = D.local_chirp_annihilator()
+    assert sp.expand(loc.ode.subs(r, 0) - h.ode.subs(h.unknowns[0], w2)) == 0
+    assert sp.expand(plain.ode.subs(D.y(t), c).doit()) != 0
+    with pytest.raises(ValueError, match="one unknown"):
+        D.constant_blind(D.chirp_annihilator())
+
+
+@pytest.mark.parametrize("kind", ["harmonic", "local_chirp"])
+def test_offset_blind_kernels_integrate_a_constant_to_zero(kind):
+    """Every blind kernel (and rate kernel) has int_0^1 k du = 0, the plain ones' symmetric
+    kernels do not; the harmonic's blind kernels are the plain ones' derivatives, up to sign."""
+    uu = np.linspace(0.0, 1.0, 2001)
+
+    def integral(k):  # int_0^1 k du, relative to int_0^1 |k| du
+        k = np.asarray(k)
+        size = float(np.mean(np.abs(np.polynomial.polynomial.polyval(uu, k))))
+        return 0.0 if size == 0.0 else float(np.sum(k / np.arange(1, len(k) + 1))) / size
+    blind, plain = design(kind, 4, 3, True), design(kind, 4, 3)
+    for rows in (blind.kernels, blind.rate_kernels):
+        for row in rows:
+            for k in row:
+                assert abs(integral(k)) < 1e-9
+    assert abs(integral(plain.kernels[0][0])) > 0.5
+    assert not blind.needs_end_values
+    if kind == "harmonic":
+        for rb, rp in zip(blind.kernels, plain.kernels):
+            for kb, kp in zip(rb, rp):
+                d = np.polynomial.polynomial.polyder(kp)
+                n = max(len(kb), len(d))
+                kb, d = np.pad(kb, (0, n - len(kb))), np.pad(d, (0, n - len(d)))
+                assert np.allclose(kb, d, atol=1e-12) or np.allclose(kb, -d, atol=1e-12)

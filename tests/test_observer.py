@@ -77,15 +77,48 @@ def test_observer_reconstructs_the_base_motion(switched_run):
 
 
 def test_estimator_on_the_observer_ignores_the_free_ringing(rig, switched_run):
-    """Fed the LVDT the estimate sits at the ringing (2.3 Hz); fed y_hat, at the excitation."""
+    """Fed the LVDT the estimate sits at the ringing (2.3 Hz); fed y_hat, at the excitation
+    (median within 0.2 %). y_hat carries the start-up reading's quantisation as a constant
+    (13 um), which puts 7 % of the samples off by more than 2 %; less its mean
+    (`MoveAwareEstimator.dc_block`, `dc_time` 5 s, off by default) under 1.5 % once the mean has
+    converged (8 s)."""
     ex, r, x_meas, y_hat = switched_run
     est = WindowedEstimator(rig.estimator)
-    late = r.t >= 4.0
+    late = r.t >= 8.0
     f_true = ex.f_true[:len(r.t)][late]
     on_x = est.run_compiled(x_meas).f_hat[late]
-    on_y = est.run_compiled(y_hat).f_hat[late]
+    on_raw = est.run_compiled(y_hat).f_hat[late]
+    on_y = est.run_compiled(_dc_blocked(rig, y_hat, 5.0)).f_hat[late]
     assert np.mean(np.abs(on_x / f_true - 1) > 0.02) > 0.9
-    assert np.mean(np.abs(on_y / f_true - 1) > 0.02) < 0.02
+    assert abs(np.median(on_raw / f_true) - 1) < 0.002
+    assert np.mean(np.abs(on_raw / f_true - 1) > 0.02) < 0.1
+    assert np.mean(np.abs(on_y / f_true - 1) > 0.02) < 0.015
+
+
+def _dc_blocked(rig, y, dc_time: float):
+    ma = MoveAwareEstimator(dataclasses.replace(rig.estimator, dc_time=dc_time))
+    m, out = 0.0, np.empty(len(y))
+    for i, v in enumerate(y):
+        out[i], m = ma.dc_block(float(v), m)
+    return out
+
+
+def test_y_hat_less_its_mean_removes_a_constant_and_keeps_a_tone(rig):
+    """The DC block: a constant in y_hat is gone after a few time constants; a tone's
+    amplitude is kept within the high-pass's 1 / sqrt(1 + (omega tau)^-2); a NaN does not
+    poison the mean; off at dc_time = 0 (the default)."""
+    fs, tau = rig.estimator.sample_rate, 0.5
+    t = np.arange(int(10 * tau * fs)) / fs
+    w = 2 * np.pi * 3.0
+    out = _dc_blocked(rig, 2e-5 + 1e-3 * np.sin(w * t), tau)
+    late = t > 8 * tau
+    assert abs(np.mean(out[late])) < 2e-7
+    gain = 1.0 / np.sqrt(1.0 + (w * tau) ** -2)
+    assert np.isclose(np.sqrt(2 * np.mean(out[late] ** 2)), 1e-3 * gain, rtol=2e-3)
+    ma = MoveAwareEstimator(dataclasses.replace(rig.estimator, dc_time=tau))
+    assert ma.dc_block(float("nan"), 0.25)[1] == 0.25
+    assert rig.estimator.dc_time == 0.0
+    assert MoveAwareEstimator(rig.estimator).dc_block(1.0, 0.25) == (1.0, 0.25)
 
 
 def test_the_board_configuration_reads_through_the_observer(rig):
@@ -133,14 +166,14 @@ def test_a_move_episode_ends_with_the_first_estimate_of_its_own(rig):
     ma = MoveAwareEstimator(rig.estimator, 0)
     g = {"f_out": 0.0, "valid": 0.0, "since_valid": 0.0}
     # long after the move (windows planned after it are complete), a fresh valid estimate
-    extra = [1.0, 10_000.0, 3.0, 1.0, 0.0]
+    extra = [1.0, 10_000.0, 3.0, 1.0, 0.0, 0.0]
     g1, extra, outs = ma.post(dict(g), extra, [2.5, 1.0, 0.9], NumpyOps)
     assert outs[:2] == [2.5, 1.0]
     # then the windowed estimator has nothing usable for a sample: invalid, not 3 Hz
     g2, extra, outs = ma.post(dict(g1), extra, [2.5, 0.0, 0.0], NumpyOps)
     assert outs[1] == 0.0 and outs[0] == 2.5
     # a new move holds the estimate of its moment again
-    _, extra, _ = ma.pre(dict(g1, f_out=2.5, valid=1.0), extra, 0.0, NumpyOps)
+    _, extra, _, _ = ma.pre(dict(g1, f_out=2.5, valid=1.0), extra, 0.0, 0.0, NumpyOps)
     _, _, outs = ma.post(dict(g1), extra, [2.5, 0.0, 0.0], NumpyOps)
     assert outs[:2] == [2.5, 1.0]
 
@@ -316,16 +349,21 @@ def test_observer_stroke_refuses_bad_input_in_one_line(args, fragment):
     assert_one_line_error(_observer_stroke(*args), fragment, code=2)
 
 
-def test_the_linear_observer_loses_y_at_large_stroke_and_the_prototype_ekf_does_not():
+def test_the_linear_prediction_loses_y_at_large_stroke_and_the_nonlinear_one_does_not():
     """docs/laws.md, "The observer at large stroke": a 2 mm tone at 2.9 Hz on the narrow pipe
-    (8.6 mm of stroke) in open loop: the board's linear observer reconstructs y within 39 %
-    (3 % at 0.3 mm), the prototype EKF on the nonlinear plant within 1.5 %."""
+    (8.6 mm of stroke) in open loop: with the linear prediction the board's observer
+    reconstructs y within 39 %, with Eq. (1)'s remainder (the default) within 1 %, the
+    prototype EKF within 1.5 %; the estimate follows (within 0.5 % at p95)."""
     spec = importlib.util.spec_from_file_location("observer_stroke",
                                                   ROOT / "scripts" / "observer_stroke.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     rig = mod.load_rig(None)
+    assert rig.estimator.observer_prediction == "nonlinear"
     law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
+    lin = mod.one(mod.with_prediction(rig, "linear"), law, 0, 2.9, 2e-3)
     r = mod.one(rig, law, 0, 2.9, 2e-3, ekf=True)
     assert r["stroke_mm"] > 8.0
-    assert r["y_hat_error"] > 0.25 and r["ekf_y_hat_error"] < 0.03, r
+    assert lin["y_hat_error"] > 0.25 and lin["f_p95_abs_error"] > 0.1, lin
+    assert r["y_hat_error"] < 0.02 and r["ekf_y_hat_error"] < 0.03, r
+    assert r["f_p95_abs_error"] < 0.01, r

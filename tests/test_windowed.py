@@ -286,3 +286,28 @@ def test_chirp_estimate_held_through_valve_moves_follows_the_rate():
     sel = t >= 6.0
     assert np.all(v[sel])
     assert np.max(np.abs(f[sel] / s.f_true[sel] - 1)) < 0.02
+
+
+@pytest.mark.parametrize("kind", ["harmonic", "chirp"])
+def test_an_offset_biases_the_plain_kernels_and_not_the_offset_blind_ones(kind):
+    """A 50 um constant on a 0.3 mm tone at 2.9 Hz (what the observer's y_hat carries from the
+    start-up reading, scaled up): the plain kernels' estimate is off by more than 1 % in the
+    median; the offset-blind kernels' (`derive.constant_blind`) within 0.05 %, with and
+    without the offset."""
+    t = np.arange(int(8 * FS)) / FS
+    tone = 0.3e-3 * np.sin(2 * math.pi * 2.9 * t + 0.4)
+    late = t > 3.0
+    plain = WindowedEstimator(EstimatorConfig(kind=kind))
+    blind = WindowedEstimator(EstimatorConfig(kind=kind, offset_blind=True))
+    assert blind.cfg.order == 4 and plain.cfg.order == 3
+
+    def median_error(est, y):
+        tr = est.run_compiled(y)
+        assert np.mean(tr.valid[late]) > 0.95
+        return abs(np.median(tr.f_hat[late][tr.valid[late]]) / 2.9 - 1)
+    assert median_error(plain, tone + 50e-6) > 0.01
+    assert median_error(blind, tone + 50e-6) < 5e-4
+    assert median_error(blind, tone) < 5e-4
+    with pytest.raises(ModelFileError, match="offset_blind"):
+        parse_rig(MODEL.read_text().replace("[estimator]", "[estimator]\noffset_blind = true\n"
+                                            "kernel_order = 2", 1))

@@ -10,6 +10,7 @@ KINDS = ("harmonic", "chirp")
 SOURCES = ("observer", "direct")
 LINE_MODELS = ("describing", "small_signal")
 GAINS = ("steady", "propagated")
+PREDICTIONS = ("nonlinear", "linear")
 MIN_WINDOW_SAMPLES = 16  # a window shorter than this is too short for the kernels' moments
 
 
@@ -24,6 +25,11 @@ class EstimatorConfig:
                                      doc="kernels vanish to this order at the window ends (3)")
     equations: int | None = param("", in_range(2, 8), default=None,
                                   doc="kernels per window (default 2 harmonic, 3 chirp)")
+    offset_blind: bool = param("", default=False,
+                               doc="the window kernels are those of the signal model plus an "
+                                   "unknown constant (derive.constant_blind: Eq. 11 becomes "
+                                   "y^(3) + w^2 y' = 0): an offset in the signal does not bias "
+                                   "the estimate")
     window_periods: float = param("", in_range(0.3, 5.0), default=1.2,
                                   doc="planned window length in periods of the estimate")
     window_min: float = param("s", in_range(1e-3, 10), default=0.08, doc="shortest planned window")
@@ -102,6 +108,26 @@ class EstimatorConfig:
                                    "state, a quarter of the operations; worse after valve moves: "
                                    "docs/laws.md)")
 
+    observer_prediction: str = param("", one_of(*PREDICTIONS), default="nonlinear",
+                                     doc="observer: the state's prediction to the next sample: "
+                                         "'nonlinear', the linear step plus Eq. (1)'s remainder "
+                                         "beyond its linearisation (the gas law, the effective "
+                                         "area and volume at the spring's deflection; "
+                                         "exponential Euler); 'linear', the linearised model "
+                                         "alone (y_hat's error then grows with the stroke: "
+                                         "60 % at 13 mm on the narrow pipe at 2.9 Hz; "
+                                         "docs/laws.md)")
+
+    dc_time: float = param("s", in_range(0.0, 100.0), default=0.0,
+                           doc="observer source: the estimator reads y_hat less its mean, a "
+                               "low-pass of this time constant (0: y_hat itself, the default). "
+                               "y_hat carries a constant (the start-up reading's quantisation "
+                               "reads as a base offset), which the harmonic model (Eq. 11) has "
+                               "not: at 0.1 mm of base motion it put the estimate 7 % low; but "
+                               "a move's transient in y_hat then leaves a decaying constant "
+                               "(after a forced safe pipe the estimate was 22 % off, against "
+                               "6.5 % without; docs/estimators.md)")
+
     move_settle: float = param("s", in_range(0.0, 1.0), default=0.1,
                                doc="observer source: after a valve move no window starts for "
                                    "this long (the move's transient in y_hat)")
@@ -158,6 +184,8 @@ class EstimatorConfig:
                     f"(need >= {MIN_WINDOW_SAMPLES})")
         if self.kind == "chirp" and self.order < 3:
             return "kind = \"chirp\": kernel_order must be >= 3 (its window kernels are third order)"
+        if self.offset_blind and self.order < 3:
+            return "offset_blind: kernel_order must be >= 3 (its annihilator is third order)"
         if self.n_equations < self.n_unknowns + 1:
             return (f"{self.kind}: equations must exceed the {self.n_unknowns} unknown(s) by one "
                     f"(to measure consistency)")
@@ -174,7 +202,12 @@ class EstimatorConfig:
 
     @property
     def order(self) -> int:
-        return self.kernel_order if self.kernel_order is not None else 3
+        """kernel_order, or its default: 3, and 4 with offset_blind (whose kernels are the
+        derivatives of the plain ones: at 3 they do not vanish at the window ends, and at
+        0.8 Hz with noise and an offset the p95 error was 107 % against 0.8 % at 4)."""
+        if self.kernel_order is not None:
+            return self.kernel_order
+        return 4 if self.offset_blind else 3
 
     @property
     def n_unknowns(self) -> int:

@@ -244,8 +244,8 @@ class BoardFront:
             return ca.vertcat(*[d[f] for f in lay.global_fields])
 
         upd, y_hat, last, floor = self._observe(obs, xm, pm, ref)
-        g1, ex1, settling = self.est.pre(gd, exl, last, CasadiOps, floor)
-        g2, yv, good = west.input_piece(g1, y_hat, CasadiOps)
+        g1, ex1, settling, y_in = self.est.pre(gd, exl, last, y_hat, CasadiOps, floor)
+        g2, yv, good = west.input_piece(g1, y_in, CasadiOps)
         out = {"front_input": ca.Function(
             f"{prefix}front_input", [obs, xm, pm, ref, gl, ex],
             ca.cse([self.pack_update(upd), vec_g(g2), ca.vertcat(*ex1), yv, good, settling,

@@ -57,8 +57,9 @@ from typing import NamedTuple
 from .kalman import (P0, SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      propagate, riccati, steady_update)
 from ..model.describing import line_laws
+from ..model.plant import remainder_function
 from . import schedule as SC
-from .select import _sel_mat
+from .select import _pick, _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
 DESIGN_SHIFT = 1e-3  # 1/s: the Riccati equation is solved for Aa - shift I (marginal modes)
@@ -82,6 +83,8 @@ class ObserverDesign:
     S_inv: tuple = ()  # per configuration: the steady innovation covariance's inverse (2x2)
     P_post: tuple = ()  # per configuration: the steady covariance after the update (6x6)
     schedule: "LineSchedule | None" = None  # the lines' describing-function restrictions
+    prediction: str = "linear"  # [estimator] observer_prediction
+    Gamma: tuple = ()  # "nonlinear": per configuration, int_0^dt e^(Aa s) ds, columns v, p_s, p_r
 
 
 @dataclass(frozen=True)
@@ -151,6 +154,20 @@ def van_loan(Aa: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     return Ad, Qd
 
 
+def hold_integral(Aa: np.ndarray, dt: float) -> np.ndarray:
+    """Gamma = int_0^dt e^(Aa s) ds: a constant input's effect over one sample (the block
+    exponential of [[Aa, I], [0, 0]]; exact for a stiff line, whose e^(Aa dt) is small)."""
+    n = Aa.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = Aa
+    M[:n, n:] = np.eye(n)
+    return sla.expm(M * dt)[:n, n:]
+
+
+def _clamp(v, lo: float, hi: float):
+    return ca.fmin(ca.fmax(v, lo), hi)
+
+
 def _line_laws(rig: Rig, restrictions, cfg: EstimatorConfig) -> tuple | None:
     """Per configuration the nonlinear line's LineLaw (configuration k < number of pipes is
     pipe k alone), None elsewhere; None overall when every line is laminar."""
@@ -204,7 +221,10 @@ def design(rig: Rig, restrictions, cfg: EstimatorConfig | None = None,
                        (), sens.lvdt_range, sens.pressure_range, cfg.observer_gain)
     w_tr = math.sqrt(N.value(rig, "omega_tr_sq"))  # where the valve decision is made
     K, S_inv, P_post = zip(*(steady_filter(d, k)[0:3] for k in range(len(Ads))))
-    d = dataclasses.replace(d, K=K, S_inv=S_inv, P_post=P_post, schedule=schedule)
+    d = dataclasses.replace(d, K=K, S_inv=S_inv, P_post=P_post, schedule=schedule,
+                            prediction=cfg.observer_prediction,
+                            Gamma=tuple(hold_integral(augmented(rig, float(c)), dt)[:, 1:4]
+                                        for c in restrictions))
     return dataclasses.replace(d, y_noise=tuple(y_noise(d, k, w_tr) for k in range(len(Ads))))
 
 
@@ -281,6 +301,11 @@ class BaseMotionObserver:
                  sample_rate: float | None = None, initial_config: int = 0):
         self.d = design(rig, restrictions, cfg, sample_rate)
         self.initial_config = int(initial_config)
+        self._g = remainder_function(rig) if self.d.prediction == "nonlinear" else None
+        ch = rig.characteristic
+        self._deflection = (ch.z_min - rig.z0, ch.z_max - rig.z0)
+        cfg = cfg or rig.file.estimator
+        self._rate = 2.0 * math.pi * cfg.f_max * (ch.z_max - ch.z_min)
 
     @property
     def steady(self) -> bool:
@@ -345,8 +370,9 @@ class BaseMotionObserver:
             F, Qd = self.scheduled(config, upd.dpa)
         else:
             F = _sel_mat(config, self.d.Ad)
+        zp = ca.mtimes(F, zu) + self.remainder_step(zu, config)
         if Pu is None:
-            return ca.vertcat(ca.mtimes(F, zu), config)
+            return ca.vertcat(zp, config)
         if self.d.schedule is None:
             Qd = _sel_mat(config, self.d.Qd, symmetric=True)
         moved = config != last
@@ -355,7 +381,34 @@ class BaseMotionObserver:
         Pm[3, 3] = Pu[3, 3] + ca.if_else(moved, dp * dp, 0.0)
         Pp = propagate(F, Pm, Qd)
         dpa = [] if self.d.schedule is None else [upd.dpa]
-        return ca.vertcat(ca.mtimes(F, zu), *[Pp[i, j] for i, j in _tri()], *dpa, config)
+        return ca.vertcat(zp, *[Pp[i, j] for i, j in _tri()], *dpa, config)
+
+    def remainder_step(self, zu, config):
+        """"nonlinear" prediction: Gamma_c g(zu) (SX, scaled), what Eq. (1) adds over one
+        sample to the linear step F zu: its remainder beyond the linearisation
+        (`model.plant.remainder_function`, the restriction C_c of the configuration acting;
+        a physical line's small-signal one) held over the sample, Gamma_c = int_0^dt
+        e^(Aa_c s) ds (exponential Euler: exact for the linear part, a stiff line included;
+        first order in the remainder, which is second order in the deviation). The prediction
+        is z+ = F z_u + Gamma_c g(z_u); the covariance stays the linear one (F P F^T + Q).
+        The deflection x - y is taken within the characteristic's valid range (beyond it the
+        rig is on a stop, which the remainder does not model, and a polynomial
+        characteristic's remainder grows without bound), its rate within what a tone at
+        f_max over that range has, the pressure deviations within the sensor's range: a
+        quadratic remainder of unbounded states would grow each sample until float32
+        overflows (the fuzzer's hostile input found it); bounded, the step is the stable
+        linear one plus a bounded input. "linear": 0."""
+        if self._g is None:
+            return ca.SX.zeros(NZO)
+        u = ca.vertcat(zu[4] * W_SCALE, zu[5] * YD_SCALE)
+        (lo, hi), rate, p = self._deflection, self._rate, self.d.p_limit
+        dz = _clamp(zu[0] * SCALE[0] - u[0], lo, hi)  # on the valid range's ends
+        dzd = _clamp(zu[1] * SCALE[1] - u[1], -rate, rate)
+        dxi = ca.vertcat(u[0] + dz, u[1] + dzd, _clamp(zu[2] * SCALE[2], -p, p),
+                         _clamp(zu[3] * SCALE[3], -p, p))
+        g = self._g(dxi, u, _pick(config, self.d.restrictions))
+        gs = ca.vertcat(*[g[i] / SCALE[i] for i in range(1, 4)])
+        return ca.mtimes(_sel_mat(config, self.d.Gamma), gs)
 
     def step_function(self, name: str = "pneugen_observer_step") -> ca.Function:
         """(state, x_meas, p_meas, ref, config) -> (state_next, y_hat, ydot_hat)."""

@@ -119,6 +119,37 @@ def local_chirp_annihilator() -> Annihilator:
     return Annihilator("local chirp", ode, (w2,), 2, known=(r,), centred=True)
 
 
+def constant_blind(ann: Annihilator) -> Annihilator:
+    """An annihilator of y + c for every constant c, from `ann`'s of y (one unknown theta):
+    with ann's coefficient of y written theta b(t), M y = d/dt [(ann y) / b(t)], so that
+    M c = d/dt (theta c) = 0. b = 1 for the harmonic (Eq. 11 becomes y''' + w2 y' = 0); for the
+    local chirp b = 1 + 3 r t, 1 / b is expanded to ann's first order in its known parameter
+    and M truncated there (M c is then second order in r, as ann's own error). The window
+    kernels of M are the derivatives of ann's (by parts: int phi (ann y)' = -int phi' ann y),
+    so they integrate a constant to zero: an offset in the signal (a sensor's, or the
+    observer's y_hat's from the start-up reading) does not bias the estimate."""
+    if len(ann.unknowns) != 1:
+        raise ValueError(f"{ann.name}: one unknown expected")
+    (th,) = ann.unknowns
+    b = sp.cancel(ann.coefficients()[0] / th)
+    if b.has(th) or b == 0:
+        raise ValueError(f"{ann.name}: the coefficient of y must be the unknown times b(t)")
+    if not b.has(t):
+        ode = sp.diff(ann.ode, t)
+    elif ann.known:
+        eps = sp.Symbol("epsilon")
+        small = {k: eps * k for k in ann.known}
+
+        def first(e):
+            return sp.expand(sp.series(sp.expand(e).subs(small), eps, 0, 2).removeO()
+                             .subs(eps, 1))
+        ode = first(sp.diff(first(ann.ode / b), t))
+    else:
+        raise ValueError(f"{ann.name}: b(t) without a known parameter to expand in")
+    return Annihilator(f"{ann.name}, constant-blind", sp.expand(ode), ann.unknowns,
+                       ann.order + 1, ann.known, ann.centred)
+
+
 # ---------------------------------------------------------------------------------- Laplace
 def ic_symbols(order: int) -> tuple:
     """y(0), y'(0), ..., y^(order-1)(0)."""

@@ -26,7 +26,7 @@ import math
 from ..config.estimator import EstimatorConfig
 from .windowed import BIG, NumpyOps, WindowedEstimator
 
-EXTRA = ("last_config", "since_move", "f_hold", "v_hold", "since_est")
+EXTRA = ("last_config", "since_move", "f_hold", "v_hold", "since_est", "y_mean")
 
 
 class MoveAwareEstimator:
@@ -40,6 +40,8 @@ class MoveAwareEstimator:
         self.settle = float(math.floor(self.cfg.move_settle * fs + 0.5))
         self.hold = float(math.floor(self.cfg.move_hold * fs + 0.5))
         self.initial_config = float(initial_config)
+        dc = self.cfg.dc_time
+        self.dc_alpha = 0.0 if dc == 0.0 else -math.expm1(-1.0 / (dc * fs))
         lay = self.est.layout
         m = len(lay.chain_fields)
         self._active = [k * m + lay.chain_fields.index("active") for k in range(lay.K)]
@@ -49,7 +51,7 @@ class MoveAwareEstimator:
         return self.est.layout.size + len(EXTRA)
 
     def initial_state(self) -> list[float]:
-        return self.est.initial_state() + [self.initial_config, BIG, 0.0, 0.0, BIG]
+        return self.est.initial_state() + [self.initial_config, BIG, 0.0, 0.0, BIG, 0.0]
 
     # The step is three pieces around the windowed estimator's (`WindowedEstimator.step`):
     # `pre` (noise floor, move detection: on the globals and EXTRA), the windowed step, the
@@ -66,18 +68,20 @@ class MoveAwareEstimator:
         lay = self.est.layout
         n = lay.size
         chains, g = lay.split(list(state[:n]))
-        g, extra, settling = self.pre(g, list(state[n:n + len(EXTRA)]), config, ops, noise_floor)
-        new, outs = self.est.step(lay.join(chains, g), y, ops)
+        g, extra, settling, y_in = self.pre(g, list(state[n:n + len(EXTRA)]), config, y, ops,
+                                            noise_floor)
+        new, outs = self.est.step(lay.join(chains, g), y_in, ops)
         new = self.settle_chains(new, settling, ops)
         chains, g = lay.split(new)
         g, extra, outs = self.post(g, extra, outs, ops)
         return lay.join(chains, g) + extra, outs
 
-    def pre(self, g: dict, extra: list, config, ops=NumpyOps, noise_floor=None):
-        """(globals, EXTRA, settling) before the windowed step: the noise floor, the move
-        (config != the last one), the estimate of the moment of the move (the globals' output,
-        still the previous sample's) held, the settling after it."""
-        last, since, f_hold, v_hold, since_est = extra
+    def pre(self, g: dict, extra: list, config, y, ops=NumpyOps, noise_floor=None):
+        """(globals, EXTRA, settling, the windowed step's input) before the windowed step: the
+        noise floor, the move (config != the last one), the estimate of the moment of the move
+        (the globals' output, still the previous sample's) held, the settling after it; the
+        input is y less its mean (`dc_block`)."""
+        last, since, f_hold, v_hold, since_est, y_mean = extra
         g2 = dict(g)
         if noise_floor is not None:
             g2["noise"] = ops.fmax(g["noise"], noise_floor)
@@ -85,7 +89,27 @@ class MoveAwareEstimator:
         f_hold = ops.where(moved, g["f_out"], f_hold)
         v_hold = ops.where(moved, g["valid"], v_hold)
         since = ops.where(moved, 0.0, ops.fmin(since + 1.0, BIG))
-        return g2, [config, since, f_hold, v_hold, since_est], since < self.settle
+        y_in, y_mean = self.dc_block(y, y_mean, ops)
+        return g2, [config, since, f_hold, v_hold, since_est, y_mean], since < self.settle, y_in
+
+    def dc_block(self, y, y_mean, ops=NumpyOps):
+        """(y - m, m's next value): the input less its mean m, a first-order low-pass of time
+        constant `[estimator] dc_time` (m = 0 without: y itself). The harmonic model (Eq. 11)
+        has no constant, and a constant c in a window adds theta c int k to its symmetric
+        kernel's equation: the observer's y_hat carries one (the start-up reading's
+        quantisation, up to half a pressure LSB, reads as a base offset: -0.2 um per Pa on
+        Table 1's rig, 13 um from the 65 Pa of the default rig's reading), which at 0.1 mm of
+        base motion put the estimate 7 % low (docs/laws.md). A tone passes with its
+        frequency (a first-order high-pass changes its phase only); y_hat's constant does not
+        depend on the configuration, so a move leaves no step in y - m. The price: anything
+        slower than the tone that enters y_hat (a move's transient) leaves a decaying constant
+        in y - m (not held while settling after a move: a held m leaves the tone's ripple in
+        it, A / (omega tau), as a step). Off by default: docs/estimators.md, section 4.
+        """
+        if self.dc_alpha == 0.0:
+            return y, y_mean
+        ok = ops.fabs(y) < BIG  # false for NaN and inf: the mean is not poisoned by a fault
+        return y - y_mean, ops.where(ok, y_mean + self.dc_alpha * (y - y_mean), y_mean)
 
     def settle_chains(self, state: list, settling, ops=NumpyOps) -> list:
         """While settling after a move every chain stops (none restarts before it ends)."""
@@ -97,7 +121,7 @@ class MoveAwareEstimator:
     def post(self, g: dict, extra: list, outs: list, ops=NumpyOps):
         """(globals, EXTRA, outputs) after the windowed step: the held estimate while no window
         planned after the move is usable."""
-        _, since, f_hold, v_hold, since_est = extra
+        _, since, f_hold, v_hold, since_est, y_mean = extra
         f_est, v_est = outs[0], outs[1]
         # held until the first window planned after the settling is complete (a window that
         # started later is short: noisy), while the held estimate is younger than move_hold
@@ -128,4 +152,4 @@ class MoveAwareEstimator:
         g2["valid"] = v
         g2["since_valid"] = ops.where(held, 0.0, g["since_valid"])
         # the windowed estimator's further outputs (quality[, phi2]) follow, as they are
-        return g2, [extra[0], since, f_hold, v_hold, since_est], [f, v, *outs[2:]]
+        return g2, [extra[0], since, f_hold, v_hold, since_est, y_mean], [f, v, *outs[2:]]

@@ -105,11 +105,13 @@ def _modulating(a: int, j: int) -> sp.Expr:
     return sp.expand(D.u**a * (1 - D.u) ** a * sp.legendre(j, 2 * D.u - 1) / sp.factorial(a))
 
 
-def _local_chirp_design(a: int, P: int) -> KernelDesign:
+def _local_chirp_design(a: int, P: int, blind: bool = False) -> KernelDesign:
     """The local chirp's kernels (`derive.local_chirp_annihilator`, unknown (w L)^2, known r L),
     by parts (`derive.modulated_kernels`) with the modulating functions of the harmonic design:
     the r^0 part is exactly the harmonic design's kernels (a test checks it)."""
     ann = D.local_chirp_annihilator()
+    if blind:
+        ann = D.constant_blind(ann)
     if a < ann.order:
         raise ValueError(f"local chirp: kernels must vanish to order >= {ann.order} (got a = {a})")
     (r,) = ann.known
@@ -180,12 +182,15 @@ def _combination_plan(exact: dict, P: int, ncols: int) -> tuple:
 
 
 @functools.cache
-def design(kind: str, a: int, P: int) -> KernelDesign:
+def design(kind: str, a: int, P: int, blind: bool = False) -> KernelDesign:
     """Kernels for `kind` ("harmonic" | "chirp" | "local_chirp"): P equations with vanishing
-    order a."""
+    order a; blind: of the annihilator of the signal plus any constant
+    (`derive.constant_blind`)."""
     if kind == "local_chirp":
-        return _local_chirp_design(a, P)
+        return _local_chirp_design(a, P, blind)
     ann = {"harmonic": D.harmonic_annihilator, "chirp": D.chirp_annihilator}[kind]()
+    if blind:
+        ann = D.constant_blind(ann)
     if a < ann.order:
         raise ValueError(f"{kind}: kernels must vanish to order >= {ann.order} (got a = {a})")
     nu = a + 1

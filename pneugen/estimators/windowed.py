@@ -147,7 +147,7 @@ class WindowedEstimator:
         # rate, which the trend supplies); for a chirp a trend regression over the windows moves
         # the centre frequencies to "now"
         self.design: KernelDesign = design("local_chirp" if cfg.kind == "chirp" else "harmonic",
-                                           cfg.order, cfg.n_equations)
+                                           cfg.order, cfg.n_equations, cfg.offset_blind)
         self.layout = Layout(cfg.chains, self.design.used_moments, cfg.kind == "chirp",
                              self.design.needs_end_values)
         fs = cfg.sample_rate

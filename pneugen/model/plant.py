@@ -17,6 +17,7 @@ import dataclasses
 
 import casadi as ca
 import numpy as np
+import sympy as sp
 
 from ..symbolic import sympy_to_casadi
 from . import symbols as S
@@ -40,6 +41,34 @@ def plant_expressions(rig: Rig):
     rhs = ca.vertcat(*[sympy_to_casadi(e, mapping, memo) for e in nl.rhs])
     force = sympy_to_casadi(nl.force, mapping, memo)
     return (xi, u, cr, *_with_bellows(rig, xi, u, rhs, force))
+
+
+def remainder_function(rig: Rig) -> ca.Function:
+    """g(dxi, u, C_r): Eq. (1), corrected, beyond its linearisation at the static state,
+    g = f(xi* + dxi, u, C_r) - f(xi*, 0, C_r) - A(C_r) dxi - B u, with the rig's characteristic
+    and parameters, without the bellows' friction and stops (`model.bellows`: a smoothed step
+    and a stop are no smooth remainder); dxi = (x, v, p_s - p*, p_r - p*) and u = (y, ydot) in
+    SI. Built in deviations: the flow (Eq. 2) is expanded in them before p* is a number, so
+    its (p* - p_0)^2 terms cancel exactly and float32 keeps the remainder of a small dp
+    (`control.observer`'s nonlinear prediction)."""
+    ch = rig.characteristic
+    d = sp.symbols("d_x d_v d_s d_r", real=True)
+    p_star = S.p_atm + S.P_g  # absolute static pressure in spring and reservoir
+    flow = sp.expand(flow_term(S.C_r, p_star + d[3], p_star + d[2]))
+    nl = nonlinear_model(flow).with_characteristic(ch.area(), ch.volume())
+    dev = {S.x: d[0], S.v: d[1], S.p_s: p_star + d[2], S.p_r: p_star + d[3]}
+    dxi, u, cr = ca.SX.sym("dxi", 4), ca.SX.sym("u", 2), ca.SX.sym("C_r")
+    mapping = {sym: float(val) for sym, val in rig.values().items() if sym != S.C_r}
+    mapping.update({d[0]: dxi[0], d[1]: dxi[1], d[2]: dxi[2], d[3]: dxi[3], S.y: u[0],
+                    S.ydot: u[1], S.C_r: cr})
+    memo: dict = {}
+    f = ca.vertcat(*[sympy_to_casadi(e.subs(dev), mapping, memo) for e in nl.rhs])
+    w = ca.vertcat(dxi, u)
+    zero = ca.DM.zeros(6)
+    f0 = ca.substitute(f, w, zero)
+    J = ca.substitute(ca.jacobian(f, w), w, zero)
+    g = f - f0 - ca.mtimes(J, w)
+    return ca.Function("pneugen_remainder", [dxi, u, cr], [g], ["dxi", "u", "C_r"], ["g"])
 
 
 def _pipe_theta(p, theta: dict) -> dict:
