@@ -39,7 +39,7 @@ from pneugen.control.laws import loop_law  # noqa: E402
 from pneugen.errors import PneugenError  # noqa: E402
 from pneugen.model.rigfile import load_rig  # noqa: E402
 from pneugen.sim.loop import controller_reference  # noqa: E402
-from pneugen.sim.plant import plant, simulate_fixed  # noqa: E402
+from pneugen.sim.plant import plant, simulate_fixed, valve_inputs  # noqa: E402
 
 DURATION = 12.0  # s
 FADE = 2.0  # s
@@ -119,7 +119,9 @@ def one(rig, law, k: int, f: float, A: float, ekf: bool = False) -> dict:
     dt = 1.0 / cfg.sample_rate
     t = np.arange(int(DURATION / dt)) * dt
     y = A * np.clip(t / FADE, 0.0, 1.0) * np.sin(2 * np.pi * f * t)
-    X = simulate_fixed(plant(rig, dt), y, np.gradient(y, dt), np.full(len(t), law.restrictions[k]))
+    pipe = k if k < len(rig.pipes) else -1  # configuration k < the pipes: pipe k alone
+    W = valve_inputs(rig, np.full(len(t), law.restrictions[k]), np.full(len(t), pipe))
+    X = simulate_fixed(plant(rig, dt), y, np.gradient(y, dt), W)
     x, p_g = X[:, 0], X[:, 2] - rig.file.rig.atmospheric_pressure
     o = BoardFront(rig, law.restrictions, k, cfg, 0).replay(x, p_g, controller_reference(rig),
                                                            np.full(len(t), k))
@@ -150,6 +152,10 @@ def main() -> int:
         rig = with_prediction(load_rig(a.model), a.prediction)
         law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
         cases, amps = _cases(a.cases, len(law.restrictions)), _amplitudes(a.amplitudes)
+        if a.ekf and rig.physical:
+            print("observer_stroke.py: error: --ekf: the prototype EKF takes a laminar rig (its "
+                  "plant's C_r); this model file has a physical line", file=sys.stderr)
+            return 2
     except PneugenError as e:  # one line, exit 2
         print(f"observer_stroke.py: error: {e}", file=sys.stderr)
         return 2

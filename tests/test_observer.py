@@ -344,6 +344,7 @@ def _observer_stroke(*args):
     (["--amplitudes", "x"], "--amplitudes"),
     (["--amplitudes", "50"], "(0, 20] mm"),
     (["--model", "/nonexistent.toml"], "nonexistent"),
+    (["--model", str(ROOT / "models" / "nieto2011_physical.toml"), "--ekf"], "laminar rig"),
 ])
 def test_observer_stroke_refuses_bad_input_in_one_line(args, fragment):
     assert_one_line_error(_observer_stroke(*args), fragment, code=2)
@@ -367,3 +368,20 @@ def test_the_linear_prediction_loses_y_at_large_stroke_and_the_nonlinear_one_doe
     assert lin["y_hat_error"] > 0.25 and lin["f_p95_abs_error"] > 0.1, lin
     assert r["y_hat_error"] < 0.02 and r["ekf_y_hat_error"] < 0.03, r
     assert r["f_p95_abs_error"] < 0.01, r
+
+
+def test_on_a_physical_line_the_remainder_leaves_the_line_to_its_schedule():
+    """models/nieto2011_physical.toml, the narrow pipe at 2.9 Hz, 1 mm (5 mm of stroke): the
+    linear prediction reconstructs y within 24 %; the nonlinear one, whose remainder has no
+    flow term on a physical line (Eq. 2's would be the wrong law there: 12 % with the line's
+    small-signal C_r), within 6 %."""
+    spec = importlib.util.spec_from_file_location("observer_stroke",
+                                                  ROOT / "scripts" / "observer_stroke.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rig = mod.load_rig(ROOT / "models" / "nieto2011_physical.toml")
+    law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
+    lin = mod.one(mod.with_prediction(rig, "linear"), law, 0, 2.9, 1e-3)
+    r = mod.one(rig, law, 0, 2.9, 1e-3)
+    assert lin["y_hat_error"] > 0.2 and r["y_hat_error"] < 0.08, (lin, r)
+    assert BaseMotionObserver(rig, law.restrictions)._remainder_C[0] == 0.0

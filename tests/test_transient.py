@@ -458,7 +458,9 @@ def test_no_brake_move_before_the_filter_settles_after_a_step_of_the_estimate(tm
     moves, ages = _brakes_after_steps(tmp_path, 0.2, seed=5)
     assert sum(a < 0.2 for a in ages0) >= 5, ages0  # the failure this guards against
     assert all(a >= 0.2 - 1e-9 for a in ages), [a for a in ages if a < 0.2]
-    assert moves < 0.75 * moves0, (moves, moves0)  # 49 against 79 when written
+    # 49 against 79 when written; 49 against 59 since the observer's nonlinear prediction
+    # (without the wait the law brakes less on the better estimate)
+    assert moves < 0.9 * moves0, (moves, moves0)
 
 
 def test_a_large_tone_between_the_pipes_resonances_runs_to_its_end(tmp_path):

@@ -8,7 +8,9 @@ estimate of y:
 
 - plant: the derived linearisation of Eq. (1), d/dt xi = A_c xi + B_c (y, ydot)
   (`model.numeric.linear_matrices`, xi = (x, v, p_s, p_r)), for the configuration c acting
-  (its C_r; switched at every move);
+  (its C_r; switched at every move); with `[estimator] observer_prediction = "nonlinear"`
+  (default) the state's prediction adds Eq. (1)'s remainder beyond it (`remainder_step`), the
+  gain and covariance staying the linear filter's;
 - base motion: y modelled without any frequency, as integrated white noise (a double
   integrator driven by a white acceleration of spectral density `observer_base_noise`),
   d/dt (y, ydot) = (ydot, w);
@@ -302,6 +304,10 @@ class BaseMotionObserver:
         self.d = design(rig, restrictions, cfg, sample_rate)
         self.initial_config = int(initial_config)
         self._g = remainder_function(rig) if self.d.prediction == "nonlinear" else None
+        laws = _line_laws(rig, restrictions, cfg or rig.file.estimator) or ()
+        # the remainder's flow term is Eq. (2)'s: a physical line's is its schedule's business
+        self._remainder_C = tuple(0.0 if k < len(laws) and laws[k] is not None else float(c)
+                                  for k, c in enumerate(self.d.restrictions))
         ch = rig.characteristic
         self._deflection = (ch.z_min - rig.z0, ch.z_max - rig.z0)
         cfg = cfg or rig.file.estimator
@@ -406,7 +412,7 @@ class BaseMotionObserver:
         dzd = _clamp(zu[1] * SCALE[1] - u[1], -rate, rate)
         dxi = ca.vertcat(u[0] + dz, u[1] + dzd, _clamp(zu[2] * SCALE[2], -p, p),
                          _clamp(zu[3] * SCALE[3], -p, p))
-        g = self._g(dxi, u, _pick(config, self.d.restrictions))
+        g = self._g(dxi, u, _pick(config, self._remainder_C))
         gs = ca.vertcat(*[g[i] / SCALE[i] for i in range(1, 4)])
         return ca.mtimes(_sel_mat(config, self.d.Gamma), gs)
 
