@@ -333,6 +333,15 @@ def test_shared_law_sees_a_wrong_frequency(rig):
     assert np.mean(rows[500:, 6]) < 0.2
 
 
+def _stroke_module():
+    """scripts/observer_stroke.py as a module (its `one`, `with_prediction`, `load_rig`)."""
+    spec = importlib.util.spec_from_file_location("observer_stroke",
+                                                  ROOT / "scripts" / "observer_stroke.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _observer_stroke(*args):
     return subprocess.run([sys.executable, str(ROOT / "scripts" / "observer_stroke.py"), *args],
                           capture_output=True, text=True, timeout=600, cwd=ROOT)
@@ -355,10 +364,7 @@ def test_the_linear_prediction_loses_y_at_large_stroke_and_the_nonlinear_one_doe
     (8.6 mm of stroke) in open loop: with the linear prediction the board's observer
     reconstructs y within 39 %, with Eq. (1)'s remainder (the default) within 1 %, the
     prototype EKF within 1.5 %; the estimate follows (within 0.5 % at p95)."""
-    spec = importlib.util.spec_from_file_location("observer_stroke",
-                                                  ROOT / "scripts" / "observer_stroke.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _stroke_module()
     rig = mod.load_rig(None)
     assert rig.estimator.observer_prediction == "nonlinear"
     law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
@@ -375,10 +381,7 @@ def test_on_a_physical_line_the_remainder_leaves_the_line_to_its_schedule():
     linear prediction reconstructs y within 24 %; the nonlinear one, whose remainder has no
     flow term on a physical line (Eq. 2's would be the wrong law there: 12 % with the line's
     small-signal C_r), within 6 %."""
-    spec = importlib.util.spec_from_file_location("observer_stroke",
-                                                  ROOT / "scripts" / "observer_stroke.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _stroke_module()
     rig = mod.load_rig(ROOT / "models" / "nieto2011_physical.toml")
     law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
     lin = mod.one(mod.with_prediction(rig, "linear"), law, 0, 2.9, 1e-3)

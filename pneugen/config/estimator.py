@@ -22,7 +22,8 @@ class EstimatorConfig:
                               doc="estimator (and loop) sample rate")
     chains: int = param("", in_range(2, 8), default=4, doc="staggered windows (chains)")
     kernel_order: int | None = param("", in_range(2, 6), default=None,
-                                     doc="kernels vanish to this order at the window ends (3)")
+                                     doc="kernels vanish to this order at the window ends "
+                                         "(3; 4 with offset_blind)")
     equations: int | None = param("", in_range(2, 8), default=None,
                                   doc="kernels per window (default 2 harmonic, 3 chirp)")
     offset_blind: bool = param("", default=False,
