@@ -318,3 +318,23 @@ def test_plant_valve_delay_from_scenario_and_cli(tmp_path):
         a["rms_x"] != c["modes"]["adaptive"]["rms_x"]
     cp = run_cli(*base, "--scenario", SCEN / "fig10a.toml", "--plant-valve-delay", "0.5")
     assert_one_line_error(cp, "plant valve delay", code=2)
+
+
+def test_the_remainder_is_the_plant_less_its_linearisation_and_second_order(rig):
+    """`model.plant.remainder_function` (the observer's nonlinear prediction) equals Eq. (1)'s
+    right-hand side (`plant_function`, this rig has no bellows force inside its range) less its
+    value at rest and its derived linearisation (`linear_matrices`), for both pipes; at a small
+    deviation it is quadratic (doubling it quadruples g: no constant or linear part left)."""
+    from pneugen.model.plant import equilibrium, plant_function, remainder_function
+    g, f = remainder_function(rig), plant_function(rig)
+    xs = equilibrium(rig)
+    dxi, u = np.array([3e-3, 0.05, 2e3, -1e3]), np.array([1e-3, 0.02])
+    for C in (p.restriction for p in rig.pipes):
+        A, B = N.linear_matrices(rig, C)
+        ref = (np.array(f(xs + dxi, u, C)).ravel() - np.array(f(xs, [0.0, 0.0], C)).ravel()
+               - A @ dxi - B @ u)
+        got = np.array(g(dxi, u, C)).ravel()
+        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+        small, twice = (np.array(g(k * dxi, k * u, C)).ravel() for k in (1e-3, 2e-3))
+        np.testing.assert_allclose(twice[1:], 4.0 * small[1:], rtol=0.005)  # quadratic
+        assert got[0] == 0.0 and np.abs(got[1:]).min() > 0.0
