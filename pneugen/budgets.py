@@ -40,14 +40,13 @@ FIRMWARE = {
 # 13: the base-motion observer's update and covariance propagation next to the transient law's
 # own filter; see docs/firmware.md): a change that grows the firmware beyond these fails the tests
 FIRMWARE_CEILING = {
-    "instructions_per_step_transient": {"harmonic": 7100, "chirp": 7750},
-    "flash_bytes": 34 * 1024,
-}  # the flash met FIRMWARE's 32 KiB (31.5 KiB with the LVDT cross-check, `[estimator]
-# lvdt_check`, and the stroke guard) until the observer's nonlinear prediction (`[estimator]
-# observer_prediction`, Eq. 1's remainder: 1.5 KiB, 33,780 B); the cross-check (a second
-# windowed estimator on the LVDT) added ~1,400 / 1,770 instructions (harmonic / chirp) to
-# 5,087 / 5,374, the stroke guard and the way back from a brake ~90 to 6,665 / 7,312, the
-# nonlinear prediction ~300 to 6,961 / 7,612 (docs/firmware.md)
+    "instructions_per_step_transient": {"harmonic": 7200, "chirp": 7850},
+}  # the cross-check (a second windowed estimator on the LVDT, `[estimator] lvdt_check`) added
+# ~1,400 / 1,770 instructions (harmonic / chirp) to 5,087 / 5,374, the stroke guard and the way
+# back from a brake ~90 to 6,665 / 7,312, the nonlinear prediction (`[estimator]
+# observer_prediction`, Eq. 1's remainder) ~300 to 6,961 / 7,612, and the estimator's file at
+# -Os (which keeps the flash within FIRMWARE's 32 KiB: 33,780 -> 31,740 B) ~130 to 7,081 /
+# 7,748 (`firmware.build.FILE_OPT`, docs/firmware.md)
 
 
 # issue 13, item 3: the step on the Cortex-M4F (estimator, board front end and law, all it calls):
@@ -58,7 +57,7 @@ STEP = {"instructions_per_sample": 3000, "code_bytes": 16 * 1024}
 # regression ceilings where STEP is not met (the model file: both observers with their
 # covariance propagated, `observer_gain = "propagated"`: the steady gains cost closed-loop
 # targets, docs/laws.md "Observers"; docs/firmware.md: the cost per piece and per variant)
-STEP_CEILING = {"instructions_per_sample": {"harmonic": 7100, "chirp": 7750},
+STEP_CEILING = {"instructions_per_sample": {"harmonic": 7200, "chirp": 7850},
                 "code_bytes": {"harmonic": 26 * 1024, "chirp": 28 * 1024}}
 
 

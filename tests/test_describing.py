@@ -57,3 +57,18 @@ def test_line_laws_of_a_laminar_rig_are_eq_2():
     rig = load_rig(ROOT / "models" / "nieto2011.toml")
     assert [law.small_signal for law in DF.line_laws(rig)] == [p.restriction for p in rig.pipes]
     assert not any(law.nonlinear for law in DF.line_laws(rig))
+
+
+def test_line_secant_is_the_root_of_the_line_law_in_both_directions():
+    """`line_secant` (derived by sympy): Q = secant(|dp|) dp satisfies dp = R_l Q + R_q Q|Q|
+    for either sign of dp, and is 1 / R_l as R_q -> 0."""
+    import casadi as ca
+    law = DF.LineLaw(1.1e6, 4.6e9)
+    d = ca.SX.sym("d")
+    q = ca.Function("q", [d], [law.secant(ca.fabs(d)) * d])
+    for dp in (-3e4, -700.0, -1.0, 0.5, 80.0, 2e5):
+        Q = float(q(dp))
+        assert law.R_l * Q + law.R_q * Q * abs(Q) == pytest.approx(dp, rel=1e-12)
+    lam = ca.Function("s", [d], [DF.LineLaw(2e7, 0.0).secant(d)])
+    assert float(lam(1e4)) == pytest.approx(1 / 2e7, rel=1e-15)
+    assert sp.simplify(DF.line_secant().subs(DF.R_q, 0) - 1 / DF.R_l) == 0

@@ -121,21 +121,28 @@ def _wide_pipe_recording(rig, seconds: float):
 @pytest.mark.slow
 def test_describing_observer_reconstructs_the_base_motion_on_the_physical_wide_line(phys):
     """The small-signal model of the valve + tube line is off by the turbulent and valve losses
-    at 0.8 kPa of p_s - p_r: y_hat's error is several times y itself; the describing function
-    brings it within a fraction of y (measured: 7.0 -> 0.18 of y's rms)."""
+    at 0.8 kPa of p_s - p_r. With the linear prediction y_hat's error is several times y
+    itself, and the describing function brings it within a fraction of y (measured: 7.0 ->
+    0.18 of y's rms). The nonlinear prediction (the default: the line's own law in the
+    remainder, `observer.BaseMotionObserver.remainder_step`) brings either linear model
+    within a tenth of y (measured 0.068 small-signal, 0.050 describing)."""
     from pneugen.sim.loop import controller_reference
 
     ex, x, p, law = _wide_pipe_recording(phys, 12.0)
     errs = {}
-    for lm in ("small_signal", "describing"):
-        est = dataclasses.replace(phys.file.estimator, observer_line_model=lm)
-        obs = OB.BaseMotionObserver(phys, law.restrictions, est)
-        yh, _ = obs.run(x, p, controller_reference(phys), np.ones(len(x)))
-        y = ex.y[:len(x)]
-        sel = ex.t[:len(x)] > 4.0
-        errs[lm] = np.sqrt(np.mean((yh[sel] - y[sel]) ** 2) / np.mean(y[sel] ** 2))
-    assert errs["describing"] < 0.35, errs
-    assert errs["small_signal"] > 3 * errs["describing"], errs
+    for pred in ("linear", "nonlinear"):
+        for lm in ("small_signal", "describing"):
+            est = dataclasses.replace(phys.file.estimator, observer_line_model=lm,
+                                      observer_prediction=pred)
+            obs = OB.BaseMotionObserver(phys, law.restrictions, est)
+            yh, _ = obs.run(x, p, controller_reference(phys), np.ones(len(x)))
+            y = ex.y[:len(x)]
+            sel = ex.t[:len(x)] > 4.0
+            errs[pred, lm] = np.sqrt(np.mean((yh[sel] - y[sel]) ** 2) / np.mean(y[sel] ** 2))
+    assert errs["linear", "describing"] < 0.35, errs
+    assert errs["linear", "small_signal"] > 3 * errs["linear", "describing"], errs
+    assert max(errs["nonlinear", "small_signal"], errs["nonlinear", "describing"]) < 0.1, errs
+    assert errs["nonlinear", "describing"] < errs["linear", "describing"] / 2, errs
 
 
 @pytest.mark.slow

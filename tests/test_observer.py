@@ -3,6 +3,7 @@ pressure and the valve state, so that the frequency estimator does not follow th
 
 import dataclasses
 import importlib.util
+import math
 import subprocess
 import sys
 
@@ -11,11 +12,13 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from pneugen.control import observer as OB
 from pneugen.control.board import BoardFront
 from pneugen.control.laws import loop_law
 from pneugen.control.observer import BaseMotionObserver, augmented, design, steady_gain, van_loan
 from pneugen.estimators.excitation import MoveAwareEstimator
 from pneugen.estimators.windowed import CasadiOps, NumpyOps, WindowedEstimator
+from pneugen.model.rigfile import load_rig
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.loop import board_front, controller_reference, fixed_schedule, run_fixed
 from pneugen.sim.run import format_table, run_scenario
@@ -376,15 +379,56 @@ def test_the_linear_prediction_loses_y_at_large_stroke_and_the_nonlinear_one_doe
     assert r["f_p95_abs_error"] < 0.01, r
 
 
-def test_on_a_physical_line_the_remainder_leaves_the_line_to_its_schedule():
+def test_on_a_physical_line_the_remainder_predicts_with_the_lines_own_law():
     """models/nieto2011_physical.toml, the narrow pipe at 2.9 Hz, 1 mm (5 mm of stroke): the
-    linear prediction reconstructs y within 24 %; the nonlinear one, whose remainder has no
-    flow term on a physical line (Eq. 2's would be the wrong law there: 12 % with the line's
-    small-signal C_r), within 6 %."""
+    linear prediction reconstructs y within 24 %; the nonlinear one, whose remainder on a
+    physical line is `line_remainder_function` with the line's own quasi-static flow (not
+    Eq. 2's, whose remainder is off there: `_remainder_C` is 0), within 4 % (measured 1.7 %;
+    5.4 % with no flow term)."""
     mod = _stroke_module()
     rig = mod.load_rig(ROOT / "models" / "nieto2011_physical.toml")
     law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
     lin = mod.one(mod.with_prediction(rig, "linear"), law, 0, 2.9, 1e-3)
     r = mod.one(rig, law, 0, 2.9, 1e-3)
-    assert lin["y_hat_error"] > 0.2 and r["y_hat_error"] < 0.08, (lin, r)
+    assert lin["y_hat_error"] > 0.2 and r["y_hat_error"] < 0.04, (lin, r)
     assert BaseMotionObserver(rig, law.restrictions)._remainder_C[0] == 0.0
+
+
+@pytest.mark.slow
+def test_at_the_wide_physical_lines_resonance_the_line_law_keeps_the_estimate():
+    """The wide physical line at 2.4 Hz (near its 2.26 Hz resonance: 6 mm of stroke from 1 mm
+    of base motion): with the linear prediction the estimate is lost (y_hat off by more than
+    y, f_hat's p95 error above 100 %, valid a third of the time); the nonlinear prediction
+    with the line's own law keeps f_hat within 3 % at p95, valid throughout (measured 24 % /
+    1.6 % / 1.00)."""
+    mod = _stroke_module()
+    rig = mod.load_rig(ROOT / "models" / "nieto2011_physical.toml")
+    law = loop_law(rig, rig.estimator.sample_rate, reference=controller_reference(rig))
+    lin = mod.one(mod.with_prediction(rig, "linear"), law, 1, 2.4, 1e-3)
+    r = mod.one(rig, law, 1, 2.4, 1e-3)
+    assert lin["y_hat_error"] > 0.8 and lin["valid"] < 0.6, lin
+    assert r["y_hat_error"] < 0.35 and r["f_p95_abs_error"] < 0.03 and r["valid"] > 0.95, r
+
+
+def test_the_secant_ratio_makes_the_line_law_the_lines_own():
+    """`observer.secant_ratio`: the line law's secant times the tabulated ratio is the physical
+    line's own flow (`describing.line_volume_flow`) within 2.5 % from 1 Pa to 300 kPa, for
+    both lines of the physical rig, where the two-parameter fit alone is off by more than
+    15 % (measured 0.9 / 2.3 % against 22.5 / 19.5 %)."""
+    import casadi as ca
+    from pneugen.control import schedule as SC
+    from pneugen.model.describing import line_laws, line_volume_flow
+
+    rig = load_rig(ROOT / "models" / "nieto2011_physical.toml")
+    pm, fr = SC.dp_max(rig), rig.file.rig
+    dp = np.geomspace(1.0, 3e5, 300)
+    d = ca.SX.sym("d")
+    for k, law in enumerate(line_laws(rig)):
+        exact = line_volume_flow(rig.pipes[k].connection, pm, fr.air_viscosity, fr.temperature,
+                                 dp)
+        r = OB.secant_ratio(rig, k, law)
+        at = SC.coordinate(d / (0.5 * math.pi), pm)
+        both = ca.Function("q", [d], [law.secant(d) * r(at) * d, law.secant(d) * d]).map(len(dp))
+        q, q_law = (np.array(v).ravel() for v in both(dp))
+        assert np.max(np.abs(q / exact - 1)) < 0.025
+        assert np.max(np.abs(q_law / exact - 1)) > 0.15

@@ -338,3 +338,22 @@ def test_the_remainder_is_the_plant_less_its_linearisation_and_second_order(rig)
         small, twice = (np.array(g(k * dxi, k * u, C)).ravel() for k in (1e-3, 2e-3))
         np.testing.assert_allclose(twice[1:], 4.0 * small[1:], rtol=0.005)  # quadratic
         assert got[0] == 0.0 and np.abs(got[1:]).min() > 0.0
+
+
+def test_the_line_remainder_with_eq2_as_its_flow_is_the_laminar_remainder(rig):
+    """`model.plant.line_remainder_function` (a physical line's remainder, its flow q given)
+    with q = Eq. (2)'s flow at the state equals `remainder_function` at that restriction, for
+    both pipes; with q = 0 and C = 0 the two agree as well (the flow's part is the same term)."""
+    from pneugen.model.plant import line_remainder_function, remainder_function
+    g, gl = remainder_function(rig), line_remainder_function(rig)
+    p_star = rig.file.rig.atmospheric_pressure + rig.static_gauge_pressure
+    p0 = rig.gas_datum
+    dxi, u = np.array([3e-3, 0.05, 2e3, -1e3]), np.array([1e-3, 0.02])
+    for C in [p.restriction for p in rig.pipes] + [0.0]:
+        q = C / 2 * ((p_star + dxi[3] - p0) ** 2 - (p_star + dxi[2] - p0) ** 2)
+        ref = np.array(g(dxi, u, C)).ravel()
+        got = np.array(gl(dxi, u, q, C)).ravel()
+        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+    # a flow beyond the linear model's shows in the pressure rows only
+    extra = np.array(gl(dxi, u, 1.0, 0.0)).ravel() - np.array(gl(dxi, u, 0.0, 0.0)).ravel()
+    assert extra[0] == extra[1] == 0.0 and extra[2] > 0.0 > extra[3]

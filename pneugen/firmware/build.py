@@ -7,11 +7,18 @@ Both compile the same sources above the HAL (startup.c, main.c, app.c, fw_id.c, 
 the committed generated C) with the same flags, for Cortex-M4F (-mfpu=fpv4-sp-d16, hard float),
 -O2 -flto (the generated pieces inline into the C API's step: 1,280 instead of 1,590
 instructions per sample), -ffp-contract=off (bit-identical to the host SIL build),
--fno-math-errno (sqrtf is one instruction). The law's step (pneugen_controller.c, one straight
-block of ~1,700 float operations) is compiled -Os (`FILE_OPT`): at -O2 its code is a quarter
-longer (more spills and branches), -Os runs ~220 fewer instructions per sample (PIL) and is
-2.5 KiB smaller; -O3 or -Os for the other files gains nothing. Stack depth is then measured on
-the linked binary (`firmware.report`), which sees what LTO inlined. The image embeds the model file's sha256 and a sha256 of the committed generated/
+-fno-math-errno (sqrtf is one instruction). Three generated files are compiled -Os
+(`FILE_OPT`):
+- the law's step (pneugen_controller.c, one straight block of ~1,800 float operations): at -O2
+  its code is a quarter longer (more spills and branches); -Os runs ~220 fewer instructions
+  per sample (PIL) and is 2.5 KiB smaller;
+- the estimator and the board front end (pneugen_estimator.c): -Os saves 1,630 B of flash
+  and costs ~120 instructions per sample (6,961 -> 7,081 harmonic, 7,612 -> 7,748 chirp, PIL
+  max). With the observer's nonlinear prediction the image was 33,780 B at -O2, over the
+  32 KiB budget; -O1 there is larger and slower, -Os on main.c or the C API saves less;
+- the start-up reading (pneugen_init.c, run once): 412 B.
+Stack depth is then measured on the linked binary (`firmware.report`), which sees what LTO
+inlined. The image embeds the model file's sha256 and a sha256 of the committed generated/
 (`generated_hash`), which `pneugen flash` checks. A stale generated/ is refused before building.
 """
 
@@ -37,7 +44,8 @@ LDSCRIPT = SRC / "stm32f405.ld"
 COMMON = ("startup.c", "main.c", "app.c", "fw_id.c")
 HAL = {"rig": ("hal_stm32f4.c",), "pil": ("hal_pil.c",)}
 OPT = ["-O2", "-flto", "-ffp-contract=off", "-fno-math-errno"]
-FILE_OPT = {"pneugen_controller": "-Os"}  # per source file (stem): replaces -O2
+# per source file (stem): replaces -O2 (the module docstring: what each saves and costs)
+FILE_OPT = {"pneugen_controller": "-Os", "pneugen_estimator": "-Os", "pneugen_init": "-Os"}
 CFLAGS = ["-std=c99", *OPT, "-ffunction-sections", "-fdata-sections", "-g", *WARN, *M4_FLAGS]
 LDFLAGS = list(OPT)
 TIMER_HZ = 84_000_000  # TIM2's clock on the board (APB1 x 2)

@@ -35,15 +35,23 @@ def equivalent_restriction() -> sp.Expr:
     return 1 / (R_l + first_harmonic_factor() * R_q * Q_hat)
 
 
+def line_volume_flow(conn: Connection, p_mean: float, mu: float, temperature: float,
+                     dp: np.ndarray) -> np.ndarray:
+    """Q = R T mdot / p_mean (m^3/s) of the physical line `conn` at the pressure differences dp
+    (Pa, about the mean pressure), by its own law (`model.flow`)."""
+    RT = R_AIR * temperature
+    pa, pb = ca.SX.sym("pa"), ca.SX.sym("pb")
+    f = ca.Function("q", [pa, pb], [RT * conn.mass_flow(pa, pb, RT, mu) / p_mean])
+    dp = np.asarray(dp, float)
+    return np.array(f.map(len(dp))(p_mean + dp / 2, p_mean - dp / 2)).ravel()
+
+
 def fit_line_law(conn: Connection, p_mean: float, mu: float, temperature: float,
                  dp_min: float = 1.0, dp_max: float = 5e4) -> tuple[float, float, float]:
     """(R_l, R_q, worst relative flow error) of the least-squares two-parameter law over
     dp_min..dp_max (log-spaced, relative weights) at the mean pressure, both directions."""
-    RT = R_AIR * temperature
-    pa, pb = ca.SX.sym("pa"), ca.SX.sym("pb")
-    f = ca.Function("q", [pa, pb], [RT * conn.mass_flow(pa, pb, RT, mu) / p_mean])
     dp = np.geomspace(dp_min, dp_max, 60)
-    q = np.array(f.map(len(dp))(p_mean + dp / 2, p_mean - dp / 2)).ravel()
+    q = line_volume_flow(conn, p_mean, mu, temperature, dp)
     A = np.column_stack([q, q * np.abs(q)]) / dp[:, None]
     (rl, rq), *_ = np.linalg.lstsq(A, np.ones(len(dp)), rcond=None)
     q_law = 2 * dp / (rl + np.sqrt(rl**2 + 4 * rq * dp))
@@ -70,6 +78,21 @@ def equivalent_restriction_at_pressure() -> sp.Expr:
     return closed
 
 
+@functools.lru_cache(maxsize=1)
+def line_secant() -> sp.Expr:
+    """Q / dp of the line law dp = R_l Q + R_q Q|Q| at |dp| = dp_hat (its flow is odd in dp):
+    the positive root of R_q Q^2 + R_l Q - dp = 0, derived here, per dp, rationalised:
+    2 / (R_l + sqrt(R_l^2 + 4 R_q |dp|)); R_q = 0 gives 1 / R_l (Eq. 2's restriction). The
+    quasi-static flow the observer predicts with on a physical line (`control.observer`)."""
+    Qs = sp.Symbol("Q", positive=True)
+    roots = sp.solve(sp.Eq(R_l * Qs + R_q * Qs**2, dp_hat), Qs)
+    (root,) = [r for r in roots if r.subs({R_l: 1, R_q: 1, dp_hat: 1}).evalf() > 0]
+    closed = 2 / (R_l + sp.sqrt(R_l**2 + 4 * R_q * dp_hat))
+    if sp.simplify(root / dp_hat - closed) != 0:  # the derivation's own check
+        raise ArithmeticError(f"line law: the root {root} is not dp_hat {closed}")
+    return closed
+
+
 @functools.lru_cache(maxsize=64)
 def _c_eq_function(rl: float, rq: float) -> ca.Function:
     d = ca.SX.sym("dp")
@@ -93,6 +116,10 @@ class LineLaw:
     @property
     def nonlinear(self) -> bool:
         return self.R_q > 0.0
+
+    def secant(self, dp_abs):
+        """Q / dp at |dp| = dp_abs (SX; Pa): the line's quasi-static law (`line_secant`)."""
+        return sympy_to_casadi(line_secant(), {R_l: self.R_l, R_q: self.R_q, dp_hat: dp_abs})
 
     def C_eq(self, dp_amplitude):
         """C_eq at the pressure-difference amplitude dp_amplitude (Pa; CasADi SX, or numbers /

@@ -43,32 +43,70 @@ def plant_expressions(rig: Rig):
     return (xi, u, cr, *_with_bellows(rig, xi, u, rhs, force))
 
 
+_D = sp.symbols("d_x d_v d_s d_r", real=True)  # the deviations of `_deviation_rhs`
+_P_STAR = S.p_atm + S.P_g  # absolute static pressure in spring and reservoir
+
+
+def _deviation_rhs(rig: Rig, flow: sp.Expr, inputs: dict, extra=()) -> tuple:
+    """(f, dxi, u, extra): Eq. (1), corrected, with the rig's characteristic and parameters, as
+    CasADi SX of dxi = (x, v, p_s - p*, p_r - p*) and u = (y, ydot) (SI), the flow `flow`
+    (sympy, in the deviations `_D`, or the symbol S.Q), the symbols of `inputs` ({sympy
+    symbol: SX}) taken as inputs; `extra`: more sympy expressions in the same symbols,
+    converted alike. An Eq. (2) flow is expanded in the deviations before p* is a number, so
+    its (p* - p_0)^2 terms cancel exactly and float32 keeps the remainder of a small dp.
+    Without the bellows' friction and stops (`model.bellows`: a smoothed step and a stop are
+    no smooth remainder)."""
+    ch = rig.characteristic
+    nl = nonlinear_model(flow).with_characteristic(ch.area(), ch.volume())
+    dev = {S.x: _D[0], S.v: _D[1], S.p_s: _P_STAR + _D[2], S.p_r: _P_STAR + _D[3]}
+    dxi, u = ca.SX.sym("dxi", 4), ca.SX.sym("u", 2)
+    mapping = {sym: float(val) for sym, val in rig.values().items() if sym not in inputs}
+    mapping.update({_D[0]: dxi[0], _D[1]: dxi[1], _D[2]: dxi[2], _D[3]: dxi[3], S.y: u[0],
+                    S.ydot: u[1], **inputs})
+    memo: dict = {}
+    f = ca.vertcat(*[sympy_to_casadi(e.subs(dev), mapping, memo) for e in nl.rhs])
+    return f, dxi, u, [sympy_to_casadi(e.subs(dev), mapping, memo) for e in extra]
+
+
+def _beyond_linear(f, w):
+    """(f - f(0) - J(0) w, J(0)): what f adds beyond its value at w = 0 and its
+    linearisation there."""
+    zero = ca.DM.zeros(w.shape[0])
+    J = ca.substitute(ca.jacobian(f, w), w, zero)
+    return f - ca.substitute(f, w, zero) - ca.mtimes(J, w), J
+
+
+def _eq2_deviation(C) -> sp.Expr:
+    """Eq. (2)'s flow R T mdot into the spring with restriction C, in the deviations, expanded."""
+    return sp.expand(flow_term(C, _P_STAR + _D[3], _P_STAR + _D[2]))
+
+
 def remainder_function(rig: Rig) -> ca.Function:
     """g(dxi, u, C_r): Eq. (1), corrected, beyond its linearisation at the static state,
     g = f(xi* + dxi, u, C_r) - f(xi*, 0, C_r) - A(C_r) dxi - B u, with the rig's characteristic
-    and parameters, without the bellows' friction and stops (`model.bellows`: a smoothed step
-    and a stop are no smooth remainder); dxi = (x, v, p_s - p*, p_r - p*) and u = (y, ydot) in
-    SI. Built in deviations: the flow (Eq. 2) is expanded in them before p* is a number, so
-    its (p* - p_0)^2 terms cancel exactly and float32 keeps the remainder of a small dp
-    (`control.observer`'s nonlinear prediction)."""
-    ch = rig.characteristic
-    d = sp.symbols("d_x d_v d_s d_r", real=True)
-    p_star = S.p_atm + S.P_g  # absolute static pressure in spring and reservoir
-    flow = sp.expand(flow_term(S.C_r, p_star + d[3], p_star + d[2]))
-    nl = nonlinear_model(flow).with_characteristic(ch.area(), ch.volume())
-    dev = {S.x: d[0], S.v: d[1], S.p_s: p_star + d[2], S.p_r: p_star + d[3]}
-    dxi, u, cr = ca.SX.sym("dxi", 4), ca.SX.sym("u", 2), ca.SX.sym("C_r")
-    mapping = {sym: float(val) for sym, val in rig.values().items() if sym != S.C_r}
-    mapping.update({d[0]: dxi[0], d[1]: dxi[1], d[2]: dxi[2], d[3]: dxi[3], S.y: u[0],
-                    S.ydot: u[1], S.C_r: cr})
-    memo: dict = {}
-    f = ca.vertcat(*[sympy_to_casadi(e.subs(dev), mapping, memo) for e in nl.rhs])
-    w = ca.vertcat(dxi, u)
-    zero = ca.DM.zeros(6)
-    f0 = ca.substitute(f, w, zero)
-    J = ca.substitute(ca.jacobian(f, w), w, zero)
-    g = f - f0 - ca.mtimes(J, w)
+    and parameters, without the bellows' friction and stops; dxi = (x, v, p_s - p*, p_r - p*)
+    and u = (y, ydot) in SI (`_deviation_rhs`; `control.observer`'s nonlinear prediction)."""
+    cr = ca.SX.sym("C_r")
+    f, dxi, u, _ = _deviation_rhs(rig, _eq2_deviation(S.C_r), {S.C_r: cr})
+    g, _ = _beyond_linear(f, ca.vertcat(dxi, u))
     return ca.Function("pneugen_remainder", [dxi, u, cr], [g], ["dxi", "u", "C_r"], ["g"])
+
+
+def line_remainder_function(rig: Rig) -> ca.Function:
+    """g(dxi, u, q, C): Eq. (1), corrected, through a line whose flow is not Eq. (2)'s, beyond
+    the linear model of a laminar restriction C (a physical line's describing-function
+    equivalent, `model.describing`): g = f(xi* + dxi, u; Q = q) - f(xi*, 0; 0) - A(C) dxi -
+    B u, q = R T mdot into the spring (Pa m^3/s) by the line's own law at the state. As
+    `remainder_function`, in deviations, without the bellows' friction and stops."""
+    q, C = ca.SX.sym("q"), ca.SX.sym("C")
+    # A(C) dxi's flow part: J_Q times Eq. (2)'s flow linearised, C (p* - p_0)(d_r - d_s)
+    eq2 = _eq2_deviation(S.C_r)
+    lin = sum(sp.diff(eq2, d).subs({e: 0 for e in _D}) * d for d in _D).subs(S.C_r, 1)
+    f, dxi, u, (unit,) = _deviation_rhs(rig, S.Q, {S.Q: q}, [lin])
+    g, J = _beyond_linear(f, ca.vertcat(dxi, u, q))
+    g = g + J[:, 6] * (q - C * unit)
+    return ca.Function("pneugen_line_remainder", [dxi, u, q, C], [g], ["dxi", "u", "q", "C"],
+                       ["g"])
 
 
 def _pipe_theta(p, theta: dict) -> dict:
