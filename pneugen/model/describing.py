@@ -54,7 +54,8 @@ def fit_line_law(conn: Connection, p_mean: float, mu: float, temperature: float,
     q = line_volume_flow(conn, p_mean, mu, temperature, dp)
     A = np.column_stack([q, q * np.abs(q)]) / dp[:, None]
     (rl, rq), *_ = np.linalg.lstsq(A, np.ones(len(dp)), rcond=None)
-    q_law = 2 * dp / (rl + np.sqrt(rl**2 + 4 * rq * dp))
+    secant = sp.lambdify(dp_hat, line_secant().subs({R_l: rl, R_q: rq}), "numpy")
+    q_law = dp * secant(dp)  # the fitted law's flow (`line_secant`)
     return float(rl), float(rq), float(np.max(np.abs(q_law / q - 1)))
 
 
