@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from pneugen.control import observer as OB
+from pneugen.control import remainder as RM
 from pneugen.control.board import BoardFront
 from pneugen.control.laws import loop_law
 from pneugen.control.observer import BaseMotionObserver, augmented, design, steady_gain, van_loan
@@ -383,7 +383,7 @@ def test_on_a_physical_line_the_remainder_predicts_with_the_lines_own_law():
     """models/nieto2011_physical.toml, the narrow pipe at 2.9 Hz, 1 mm (5 mm of stroke): the
     linear prediction reconstructs y within 24 %; the nonlinear one, whose remainder on a
     physical line is `line_remainder_function` with the line's own quasi-static flow (not
-    Eq. 2's, whose remainder is off there: `_remainder_C` is 0), within 4 % (measured 1.7 %;
+    Eq. 2's, whose remainder is off there: `remainder_C` is 0), within 4 % (measured 1.7 %;
     5.4 % with no flow term)."""
     mod = _stroke_module()
     rig = mod.load_rig(ROOT / "models" / "nieto2011_physical.toml")
@@ -391,7 +391,7 @@ def test_on_a_physical_line_the_remainder_predicts_with_the_lines_own_law():
     lin = mod.one(mod.with_prediction(rig, "linear"), law, 0, 2.9, 1e-3)
     r = mod.one(rig, law, 0, 2.9, 1e-3)
     assert lin["y_hat_error"] > 0.2 and r["y_hat_error"] < 0.04, (lin, r)
-    assert BaseMotionObserver(rig, law.restrictions)._remainder_C[0] == 0.0
+    assert BaseMotionObserver(rig, law.restrictions)._rem.remainder_C[0] == 0.0
 
 
 @pytest.mark.slow
@@ -411,7 +411,7 @@ def test_at_the_wide_physical_lines_resonance_the_line_law_keeps_the_estimate():
 
 
 def test_the_secant_ratio_makes_the_line_law_the_lines_own():
-    """`observer.secant_ratio`: the line law's secant times the tabulated ratio is the physical
+    """`remainder.secant_ratio`: the line law's secant times the tabulated ratio is the physical
     line's own flow (`describing.line_volume_flow`) within 2.5 % from 1 Pa to 300 kPa, for
     both lines of the physical rig, where the two-parameter fit alone is off by more than
     15 % (measured 0.9 / 2.3 % against 22.5 / 19.5 %)."""
@@ -426,7 +426,7 @@ def test_the_secant_ratio_makes_the_line_law_the_lines_own():
     for k, law in enumerate(line_laws(rig)):
         exact = line_volume_flow(rig.pipes[k].connection, pm, fr.air_viscosity, fr.temperature,
                                  dp)
-        r = OB.secant_ratio(rig, k, law)
+        r = RM.secant_ratio(rig, k, law)
         at = SC.coordinate(d / (0.5 * math.pi), pm)
         both = ca.Function("q", [d], [law.secant(d) * r(at) * d, law.secant(d) * d]).map(len(dp))
         q, q_law = (np.array(v).ravel() for v in both(dp))

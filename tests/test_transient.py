@@ -15,7 +15,8 @@ from pneugen.errors import ModelFileError
 from pneugen.model import numeric as N
 from pneugen.model.rigfile import load_rig, parse_rig
 from pneugen.sim.excitation import build_excitation
-from pneugen.sim.loop import run_closed
+from pneugen.sim.loop import controller_reference, run_closed
+from pneugen.sim.plant import plant, simulate_fixed, valve_inputs
 from pneugen.sim.run import expand_modes, run_scenario
 from pneugen.sim.scenario import load_scenario
 
@@ -277,6 +278,11 @@ def test_unknown_laws_and_options_are_refused(rig):
     text = open(MODEL).read().replace('[controller]\n', '[controller]\nhorizn = 0.1\n', 1)
     with pytest.raises(ModelFileError, match="unknown key"):
         parse_rig(text, "bad.toml")
+    text = open(MODEL).read().replace('[controller]\n',
+                                      '[controller]\nobserver_prediction = "quadratic"\n', 1)
+    with pytest.raises(ModelFileError, match=r"observer_prediction.*'lines', 'nonlinear', "
+                                             r"'linear'"):
+        parse_rig(text, "bad.toml")
 
 
 def test_step_function_is_float_safe_and_finite_on_nan_inputs(law, step):
@@ -484,3 +490,62 @@ def test_a_large_tone_between_the_pipes_resonances_runs_to_its_end(tmp_path):
                          progress=False).results["adaptive:transient"]
         assert r.stopped is None, (guard, r.stopped)
         assert r.t[-1] == pytest.approx(8.0, abs=2e-3), guard
+
+
+def _own_observer_w_error(rig, prediction: str, k: int, f: float, amp: float,
+                          plant_states=None) -> tuple[float, np.ndarray]:
+    """The law's own observer (its own filter of (xi, w)) on the rig's plant (Eq. 1 through the
+    file's lines) under a tone on configuration k held at the valves (`applied`), the true
+    frequency: the rms error of w against (y, ydot / omega) after 4 s over the phasor's rms,
+    and the plant's states (computed once per case)."""
+    law = TransientLaw(rig, dataclasses.replace(rig.file.controller,
+                                                observer_prediction=prediction))
+    dt = law.d.dt
+    t = np.arange(int(8.0 / dt)) * dt
+    y = amp * np.clip(t / 2.0, 0.0, 1.0) * np.sin(2 * math.pi * f * t)
+    yd = np.gradient(y, dt)
+    if plant_states is None:
+        W = valve_inputs(rig, np.full(len(t), law.restrictions()[k]), np.full(len(t), k))
+        plant_states = simulate_fixed(plant(rig, dt), y, yd, W)
+    x, pg = plant_states[:, 0], plant_states[:, 2] - rig.file.rig.atmospheric_pressure
+    n = len(t)
+    ones = np.ones((1, n))
+    ref = np.array(controller_reference(rig), float)[:, None] * ones
+    mod2 = np.array(law.paper.coefficient_vector(), float)[:, None] * ones
+    S, _, _ = law.step_function(applied=True).mapaccum(n)(
+        law.initial_state(), f * ones, ones, x[None, :], pg[None, :], ref, mod2, ones,
+        float(law.d.configs[k].valves) * ones)
+    w = np.array(S)[4:6] * W_SCALE
+    s = t > 4.0
+    ph = np.vstack([y, yd / (2 * math.pi * f)])[:, s]
+    return float(np.sqrt(np.sum((w[:, s] - ph) ** 2) / np.sum(ph ** 2))), plant_states
+
+
+@pytest.mark.slow
+def test_the_law_observer_predicts_with_the_physical_lines_own_law():
+    """`[controller] observer_prediction = "lines"` (the default): on a physical line the law's
+    own observer adds Eq. (1)'s remainder through the line's own flow law (`control.remainder`,
+    as the base-motion observer), and its excitation phasor w follows the base motion where
+    the describing function alone does not (measured: narrow pipe at 2.75 Hz, 2 mm, 7.3 mm of
+    stroke: 20.0 -> 1.9 %; wide pipe at 2.4 Hz, 1 mm, near its resonance: 111 -> 19 %)."""
+    rig = load_rig(ROOT / "models" / "nieto2011_physical.toml")
+    assert rig.file.controller.observer_prediction == "lines"
+    for k, f, amp, lin_min, lines_max in ((0, 2.75, 2e-3, 0.12, 0.04),
+                                          (1, 2.4, 1e-3, 0.8, 0.3)):
+        e_lin, X = _own_observer_w_error(rig, "linear", k, f, amp)
+        e_lines, _ = _own_observer_w_error(rig, "lines", k, f, amp, X)
+        assert e_lin > lin_min and e_lines < lines_max, (k, e_lin, e_lines)
+
+
+def test_the_law_observer_prediction_on_a_laminar_rig(rig):
+    """On the laminar file "lines" is the linear step (nothing added: the generated code of the
+    default file is unchanged), "nonlinear" adds Eq. (1)'s remainder in every configuration,
+    and it is what makes w follow a large stroke (narrow pipe at 2.9 Hz, 3 mm, 13 mm of
+    stroke: 91 -> 2.1 %, measured)."""
+    cfg = rig.file.controller
+    assert cfg.observer_prediction == "lines"
+    assert TransientLaw(rig)._rem is None
+    assert TransientLaw(rig, dataclasses.replace(cfg, observer_prediction="linear"))._rem is None
+    e_lin, X = _own_observer_w_error(rig, "linear", 0, 2.9, 3e-3)
+    e_nl, _ = _own_observer_w_error(rig, "nonlinear", 0, 2.9, 3e-3, X)
+    assert e_lin > 0.5 and e_nl < 0.05, (e_lin, e_nl)

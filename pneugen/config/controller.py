@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from .schema import in_range, one_of, optional_identifier, param
 
 LAWS = ("paper", "transient")
+LAW_PREDICTIONS = ("lines", "nonlinear", "linear")  # `observer_prediction`
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,16 @@ class ControllerConfig:
                                    "'propagated': the covariance is propagated every sample "
                                    "(21 more numbers of state, about 5 times the operations of "
                                    "the observer) and restarted when the observer diverges")
+    observer_prediction: str = param("", one_of(*LAW_PREDICTIONS), default="lines",
+                                     doc="transient law, its own observer's prediction to the "
+                                         "next sample (`control.remainder`): 'lines', the "
+                                         "linear step plus Eq. (1)'s remainder in a "
+                                         "configuration with a physical line (its own flow "
+                                         "law beyond the describing function; a laminar "
+                                         "configuration: the linear step); 'nonlinear', the "
+                                         "remainder in every configuration (the gas law, the "
+                                         "area and volume at the deflection, Eq. (2)); "
+                                         "'linear', the linear step alone (docs/laws.md)")
     shared_observer: bool = param("", default=False,
                                   doc="transient law: take the rig state from the base-motion "
                                       "observer (control/observer.py, the one the board's "

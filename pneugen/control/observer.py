@@ -59,10 +59,9 @@ from typing import NamedTuple
 
 from .kalman import (P0, SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      propagate, riccati, steady_update)
-from ..model.describing import line_laws, line_volume_flow
-from ..model.plant import line_remainder_function, remainder_function
 from . import schedule as SC
-from .select import _pick, _sel_mat
+from .remainder import Remainder, config_line_laws, hold_integral
+from .select import _sel_mat
 
 NZO = 6  # observer state: xi (4, scaled) + y (mm) + ydot (cm/s)
 DESIGN_SHIFT = 1e-3  # 1/s: the Riccati equation is solved for Aa - shift I (marginal modes)
@@ -157,58 +156,12 @@ def van_loan(Aa: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     return Ad, Qd
 
 
-def hold_integral(Aa: np.ndarray, dt: float) -> np.ndarray:
-    """Gamma = int_0^dt e^(Aa s) ds: a constant input's effect over one sample (the block
-    exponential of [[Aa, I], [0, 0]]; exact for a stiff line, whose e^(Aa dt) is small)."""
-    n = Aa.shape[0]
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = Aa
-    M[:n, n:] = np.eye(n)
-    return sla.expm(M * dt)[:n, n:]
-
-
-SECANT_POINTS = 48  # the grid of `secant_ratio` (uniform in (|dp| / dp_max)^(1/4))
-SECANT_DP_MIN = 0.01  # Pa: the grid's first point (the laminar limit)
-
-
-def secant_ratio(rig: Rig, k: int, law) -> ca.Function:
-    """u -> the physical line k's own secant Q / dp (`model.flow`, through the valve and the
-    pipe, at the laws' mean pressure) over the line law's (`LineLaw.secant`), tabulated at
-    |dp| = u^4 dp_max on a uniform grid of u (as `control.schedule`'s; the first point at
-    SECANT_DP_MIN, the laminar limit) and interpolated linearly. The two-parameter fit alone
-    is off by up to 22.5 % (narrow) and 19.5 % (wide) on the physical rig; the law times
-    this ratio is the line's own flow within 0.9 / 2.3 % from 1 Pa to 300 kPa (tested)."""
-    f = rig.file.rig
-    u = SC.grid(SECANT_POINTS)
-    dp = np.maximum(SC.dp_at(u, SC.dp_max(rig)), SECANT_DP_MIN)
-    q = line_volume_flow(rig.pipes[k].connection, SC.dp_max(rig), f.air_viscosity,
-                         f.temperature, dp)
-    d = ca.SX.sym("dp")
-    law_q = ca.Function("law", [d], [law.secant(d) * d]).map(len(dp))
-    ratio = q / np.array(law_q(dp)).ravel()
-    return ca.interpolant(f"pneugen_secant_ratio_{k}", "linear", [u], ratio,
-                          {"lookup_mode": ["exact"]})
-
-
-def _clamp(v, lo: float, hi: float):
-    return ca.fmin(ca.fmax(v, lo), hi)
-
-
-def _line_laws(rig: Rig, restrictions, cfg: EstimatorConfig) -> tuple | None:
-    """Per configuration the nonlinear line's LineLaw (configuration k < number of pipes is
-    pipe k alone), None elsewhere; None overall when every line is laminar."""
-    laws = line_laws(rig)
-    out = [laws[k] if k < len(laws) and laws[k].nonlinear and c > 0 else None
-           for k, c in enumerate(restrictions)]
-    return tuple(out) if any(out) else None
-
-
 def _schedule(rig: Rig, restrictions, cfg: EstimatorConfig, Qc: np.ndarray, dt: float
               ) -> tuple[LineSchedule | None, list]:
     """(the schedule or None, the restriction of each configuration at dp_hat = 0: a
     nonlinear line's 1 / R_l). No schedule with `observer_line_model = "small_signal"` or the
     steady gain (a gain per configuration)."""
-    laws = _line_laws(rig, restrictions, cfg)
+    laws = config_line_laws(rig, restrictions)
     if laws is None:
         return None, [float(c) for c in restrictions]
     small = [laws[k].small_signal if laws[k] else float(c) for k, c in enumerate(restrictions)]
@@ -327,24 +280,10 @@ class BaseMotionObserver:
                  sample_rate: float | None = None, initial_config: int = 0):
         self.d = design(rig, restrictions, cfg, sample_rate)
         self.initial_config = int(initial_config)
-        nonlinear = self.d.prediction == "nonlinear"
-        self._g = remainder_function(rig) if nonlinear else None
-        laws = _line_laws(rig, restrictions, cfg or rig.file.estimator) or ()
-        # per configuration the physical line's law (its remainder: `line_remainder_function`)
-        self._laws = tuple(laws[k] if k < len(laws) else None
-                           for k in range(len(self.d.restrictions)))
-        self._g_line = (line_remainder_function(rig) if nonlinear and any(self._laws)
-                        else None)
-        self._p_line = SC.dp_max(rig)  # the line laws' mean pressure (`line_laws`)
-        self._ratio = {k: secant_ratio(rig, k, law) for k, law in enumerate(self._laws)
-                       if law is not None and self._g_line is not None}
-        # Eq. (2)'s remainder: a physical line's configuration has its own instead
-        self._remainder_C = tuple(0.0 if law is not None else float(c)
-                                  for law, c in zip(self._laws, self.d.restrictions))
-        ch = rig.characteristic
-        self._deflection = (ch.z_min - rig.z0, ch.z_max - rig.z0)
         cfg = cfg or rig.file.estimator
-        self._rate = 2.0 * math.pi * cfg.f_max * (ch.z_max - ch.z_min)
+        self._rem = (Remainder(rig, self.d.restrictions, self.d.Gamma, cfg.f_max,
+                               self.d.p_limit, self.d.schedule is not None)
+                     if self.d.prediction == "nonlinear" else None)
 
     @property
     def steady(self) -> bool:
@@ -424,54 +363,23 @@ class BaseMotionObserver:
 
     def remainder_step(self, zu, config, dpa=None):
         """"nonlinear" prediction: Gamma_c g(zu) (SX, scaled), what Eq. (1) adds over one
-        sample to the linear step F zu: its remainder beyond the linearisation held over the
-        sample, Gamma_c = int_0^dt e^(Aa_c s) ds (exponential Euler: exact for the linear part,
-        a stiff line included; first order in the remainder, which is second order in the
-        deviation). The prediction is z+ = F z_u + Gamma_c g(z_u); the covariance stays the
-        linear one (F P F^T + Q).
+        sample to the linear step F zu (`control.remainder.Remainder`, with the observer's own
+        (y_hat, ydot_hat)); the prediction is z+ = F z_u + Gamma_c g(z_u), the covariance
+        staying the linear one (F P F^T + Q).
         - A laminar configuration: `model.plant.remainder_function` at its C_r.
-        - A physical line's (`_line_step`): `line_remainder_function`, the line's own
-          quasi-static flow q = p_mean Q(dp) (the line law's secant,
-          `model.describing.line_secant`, times `secant_ratio`) beyond the linear model the
-          filter's F has: the describing-function restriction at dpa (the schedule's
-          low-passed |p_s - p_r|), or the small-signal one without a schedule. The
-          prediction is then the line's law whatever the schedule's amplitude (which sets
-          the gain); near the wide line's resonance, where y_hat is a small difference of
-          large terms, the fit's few per cent had left y_hat 72 % off (docs/laws.md).
-        The deflection x - y is taken within the characteristic's valid range (beyond it the
-        rig is on a stop, which the remainder does not model, and a polynomial
-        characteristic's remainder grows without bound), its rate within what a tone at
-        f_max over that range has, the pressure deviations within the sensor's range: a
-        quadratic remainder of unbounded states would grow each sample until float32
-        overflows (the fuzzer's hostile input found it); bounded, the step is the stable
-        linear one plus a bounded input. "linear": 0."""
-        if self._g is None:
+        - A physical line's: `line_remainder_function`, the line's own quasi-static flow q =
+          p_mean Q(dp) (the line law's secant, `model.describing.line_secant`, times
+          `remainder.secant_ratio`) beyond the linear model the filter's F has: the
+          describing-function restriction at dpa (the schedule's low-passed |p_s - p_r|), or
+          the small-signal one without a schedule. The prediction is then the line's law
+          whatever the schedule's amplitude (which sets the gain); near the wide line's
+          resonance, where y_hat is a small difference of large terms, the fit's few per cent
+          had left y_hat 72 % off (docs/laws.md).
+        "linear": 0."""
+        if self._rem is None:
             return ca.SX.zeros(NZO)
         u = ca.vertcat(zu[4] * W_SCALE, zu[5] * YD_SCALE)
-        (lo, hi), rate, p = self._deflection, self._rate, self.d.p_limit
-        dz = _clamp(zu[0] * SCALE[0] - u[0], lo, hi)  # on the valid range's ends
-        dzd = _clamp(zu[1] * SCALE[1] - u[1], -rate, rate)
-        dxi = ca.vertcat(u[0] + dz, u[1] + dzd, _clamp(zu[2] * SCALE[2], -p, p),
-                         _clamp(zu[3] * SCALE[3], -p, p))
-        g = self._g(dxi, u, _pick(config, self._remainder_C))
-        for k, law in enumerate(self._laws):
-            if law is not None:
-                g = ca.if_else(config == k, self._line_step(k, law, dxi, u, dpa), g)
-        gs = ca.vertcat(*[g[i] / SCALE[i] for i in range(1, 4)])
-        return ca.mtimes(_sel_mat(config, self.d.Gamma), gs)
-
-    def _line_step(self, k: int, law, dxi, u, dpa):
-        """The remainder of configuration k's physical line (`remainder_step`): its flow q =
-        p_mean Q(p_r - p_s) (the law's secant times `secant_ratio`), against the restriction
-        of the filter's model."""
-        dp = dxi[3] - dxi[2]  # reservoir to spring
-        at = SC.coordinate(ca.fabs(dp) / (0.5 * math.pi), self._p_line)  # of |dp| itself
-        q = self._p_line * law.secant(ca.fabs(dp)) * self._ratio[k](at) * dp
-        if self.d.schedule is not None and dpa is not None:
-            C = law.C_eq(ca.fmin(0.5 * math.pi * dpa, self.d.schedule.dp_max))
-        else:
-            C = float(self.d.restrictions[k])  # the small-signal restriction
-        return self._g_line(dxi, u, q, C)
+        return self._rem.step(zu[0:4], u, config, dpa)
 
     def step_function(self, name: str = "pneugen_observer_step") -> ca.Function:
         """(state, x_meas, p_meas, ref, config) -> (state_next, y_hat, ydot_hat)."""

@@ -18,12 +18,17 @@ Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_
   Lyapunov matrix of A_t for the weight x^2 (J = integral of the free response's x^2 in mm^2 s);
 - an observer (Kalman filter) of z = (xi, w): xi from the LVDT (x) and the spring pressure (p_s),
   w a harmonic exosystem rotating at the estimated frequency. With w harmonic the discretisation
-  is exact: xi+ = Ad xi + (Pi R - Ad Pi) w, w+ = R w, R the rotation by omega dt. Its gain
-  (`[controller] observer_gain`): "steady" (default), the steady-state gain of the configuration
+  is exact: xi+ = Ad xi + (Pi R - Ad Pi) w, w+ = R w, R the rotation by omega dt; with
+  `[controller] observer_prediction` the state's prediction adds Eq. (1)'s remainder beyond
+  the linear model ("lines", the default: in a physical line's configuration, through the
+  line's own flow law; "nonlinear": in every configuration; `control.remainder`, the base
+  motion taken from w), the gain and covariance staying the linear filter's. Its gain
+  (`[controller] observer_gain`): "steady", the steady-state gain of the configuration
   acting at the estimated frequency, precomputed on a grid of frequencies and interpolated
-  (`gain_table`, `steady_filter`); or "propagated", the covariance propagated every sample. Or
-  none of its own (`shared_observer`): xi from the board's base-motion observer and w from a
-  tone filter on its y_hat (`_tone_update`; docs/laws.md, "Observers", why it is off);
+  (`gain_table`, `steady_filter`); or "propagated" (the default), the covariance propagated
+  every sample. Or none of its own (`shared_observer`): xi from the board's base-motion
+  observer and w from a tone filter on its y_hat (`_tone_update`; docs/laws.md, "Observers",
+  why it is off);
 - the decision, every sample: predict the state when a command would act (after the valve delay,
   under the current configuration), then for every c the state `horizon` later, and its J.
   Stay, unless some c cuts J by `band`; once J is below `free_threshold` of the forced response's
@@ -61,6 +66,7 @@ from . import schedule as SC
 from .kalman import (P0, SCALE, W_SCALE, YD_SCALE, measurement_update, measurement_variances,
                      propagate, riccati, steady_update)
 from .observer import design as observer_design
+from .remainder import Remainder, rig_gamma
 from .select import _blend, _num, _sel, _sel_mat, applied_config
 from .switching import SwitchingController
 
@@ -509,6 +515,21 @@ def gain_table(d: TransientDesign, f_lo: float, f_hi: float, points: int = GAIN_
     return GainTable(w_lo, u_max, points, np.array(cols).T)
 
 
+def _law_remainder(rig: Rig, cfg: ControllerConfig, d: TransientDesign, observer: str
+                   ) -> Remainder | None:
+    """The law's own observer's "nonlinear" prediction (`[controller] observer_prediction`,
+    `control.remainder`): Gamma_c (4x3) of each configuration at its restriction (a physical
+    line's small-signal one), the remainder against the scheduled model where the law has a
+    LawSchedule; None for "linear", the shared observer, or "lines" on an all-laminar rig."""
+    if cfg.observer_prediction == "linear" or observer == "shared":
+        return None
+    cs = [c.C_r for c in d.configs]
+    rem = Remainder(rig, cs, [rig_gamma(rig, c, d.dt) for c in cs], rig.file.estimator.f_max,
+                    d.p_limit, d.schedule is not None,
+                    lines_only=cfg.observer_prediction == "lines")
+    return rem if rem.active else None
+
+
 class TransientLaw:
     """The law for one rig; `step_function` is what the loop, the SIL and the firmware run."""
 
@@ -524,6 +545,7 @@ class TransientLaw:
         self.shared = self.observer == "shared"
         self.layout = StateLayout(self.observer, self.d.schedule is not None)
         self.m = self.d  # the matrices a step uses (`scheduled_matrices` with a LawSchedule)
+        self._rem = _law_remainder(rig, self.cfg, self.d, self.observer)
         if self.d.schedule is not None:
             sch = self.d.schedule
             self._schedule_fn = SC.table("pneugen_law_schedule", sch.values, sch.points,
@@ -625,9 +647,10 @@ class TransientLaw:
         if self.shared:
             obs_next = [zu[4], zu[5]]
         elif self.observer == "steady":
-            obs_next = [self._predict_state(zu, Pis, c1, s1, acting), self._age_next]
+            obs_next = [self._predict_state(zu, Pis, c1, s1, acting, omega),
+                        self._age_next]
         else:
-            zp, Pp = self._predict(zu, Pu, Pis, c1, s1, acting)
+            zp, Pp = self._predict(zu, Pu, Pis, c1, s1, acting, omega, g)
             obs_next = [zp, *[Pp[i, j] for i, j in _tri_index()]]
         if self.d.schedule is not None:
             obs_next.append(SC.low_pass(g["dpa"], zu[2] * SCALE[2], zu[3] * SCALE[2],
@@ -928,26 +951,36 @@ class TransientLaw:
                           g["away"])
         return command, [cmd_n, prev_n, since_n, tokens_n], acting, away
 
-    def _predict(self, zu, Pu, Pis, c1, s1, applied):
-        """4. observer prediction to the next sample under the configuration that acts."""
+    def _predict(self, zu, Pu, Pis, c1, s1, applied, omega, g):
+        """4. observer prediction to the next sample under the configuration that acts (with
+        Eq. (1)'s remainder: `_increment`); the covariance stays the linear filter's."""
         d = self.d
         Pi_a = _blend(applied, Pis)
         Ad_a = _sel_mat(applied, self.m.Ad)
         R = ca.vertcat(ca.horzcat(c1, s1), ca.horzcat(-s1, c1))
         G = ca.mtimes(Pi_a, R) - ca.mtimes(Ad_a, Pi_a)
         F = ca.vertcat(ca.horzcat(Ad_a, G), ca.horzcat(ca.SX(2, 4), R))
-        zp = ca.mtimes(F, zu)
+        zp = ca.mtimes(F, zu) + self._increment(zu, omega, applied,
+                                                g.get("dpa"))
         Pp = propagate(F, Pu, ca.diag(ca.DM(d.Qd)))
         return zp, Pp
 
-    def _predict_state(self, zu, Pis, c1, s1, applied):
+    def _predict_state(self, zu, Pis, c1, s1, applied, omega):
         """4'. the state alone to the next sample under the configuration that acts."""
         Pi_a = _sel(applied, Pis)
         Ad_a = _sel_mat(applied, self.m.Ad)
         w = zu[4:6]
         xi = ca.mtimes(Ad_a, zu[0:4] - ca.mtimes(Pi_a, w))
         w_n = _rotate(w, c1, s1)
-        return ca.vertcat(xi + ca.mtimes(Pi_a, w_n), w_n)
+        return ca.vertcat(xi + ca.mtimes(Pi_a, w_n), w_n) + self._increment(zu, omega, applied)
+
+    def _increment(self, zu, omega, config, dpa=None):
+        """What Eq. (1) adds over one sample to the linear step (`control.remainder`; rows of
+        xi, w none), with the base motion of the law's phasor: y = w_0, ydot = omega w_1."""
+        if self._rem is None:
+            return ca.SX.zeros(NZ)
+        u = ca.vertcat(zu[4] * W_SCALE, zu[5] * W_SCALE * omega)
+        return ca.vertcat(self._rem.step(zu[0:4], u, config, dpa), 0.0, 0.0)
 
     def step_function(self, name: str = "pneugen_transient_step", applied: bool = False,
                       front=None, lvdt_check: bool = False) -> ca.Function:
