@@ -181,6 +181,54 @@ def test_a_move_episode_ends_with_the_first_estimate_of_its_own(rig):
     assert outs[:2] == [2.5, 1.0]
 
 
+def test_moves_faster_than_a_window_leave_the_estimate_invalid_not_short(rig):
+    """Moves every 0.3 s, each after the settling shorter than a planned window (0.5 s at 3 Hz):
+    the estimate of the first move's moment is held for move_hold, then the output is invalid
+    until a window after the last move is complete; never the short windows' estimate (here
+    4 Hz). On a closed-loop up-chirp such a 4.02 Hz for 2.81 Hz, then 2.47 Hz for 2.88, were
+    each held through the next moves, on the wrong pipe."""
+    ma = MoveAwareEstimator(rig.estimator, 0)
+    fs = rig.estimator.sample_rate
+    hold, full = int(ma.hold), int(ma.settle + rig.estimator.window_periods * fs / 3.0)
+    moves = list(range(0, 1801, 300))
+    g = {"f_out": 3.0, "valid": 1.0, "since_valid": 0.0}
+    extra = [0.0, 1e9, 0.0, 0.0, 0.0, 0.0]  # long after power-on, a fresh 3 Hz estimate
+    config, out = 0.0, []
+    for k in range(2600):
+        if k in moves:
+            config = 1.0 - config
+        g1, extra, settling, _ = ma.pre(dict(g), extra, config, 0.0, NumpyOps)
+        v_est = 0.0 if settling else 1.0  # the windowed estimator: short windows, 4 Hz
+        g, extra, o = ma.post(dict(g1, f_out=4.0, valid=v_est), extra, [4.0, v_est, 0.9],
+                              NumpyOps)
+        out.append((float(o[0]), float(o[1])))
+    f, v = np.array(out).T
+    assert np.all(v[:hold] == 1.0) and np.all(f[:hold] == 3.0)
+    assert np.all(v[hold:moves[-1] + full] == 0.0)
+    assert np.all(v[moves[-1] + full:] == 1.0) and np.all(f[moves[-1] + full:] == 4.0)
+
+
+def test_power_on_is_a_move_no_window_spans_the_observers_start(rig):
+    """At power-on the observer converges from its initial state; its y_hat's transient is a
+    move's: no chain runs for move_settle, and the first estimate comes from a window started
+    after it (a 50 ms window of that transient read 5-17 Hz on Fig. 8's 2 Hz; pw_near's 3.6 Hz
+    for 2.3 Hz made the law move 16 times on it)."""
+    ma = MoveAwareEstimator(rig.estimator, 0)
+    fs = rig.estimator.sample_rate
+    t = np.arange(int(0.6 * fs)) / fs
+    y = 2e-3 * np.sin(2 * np.pi * 2.3 * t) + 4e-4 * np.exp(-t / 0.02) * np.sin(2 * np.pi * 17 * t)
+    state, valid, active = ma.initial_state(), [], []
+    for yk in y:
+        state, o = ma.step(state, yk, 0.0, NumpyOps)
+        valid.append(o[1] > 0.5)
+        active.append(max(state[i] for i in ma._active))
+    settle = int(ma.settle)
+    assert settle == round(rig.estimator.move_settle * fs) and settle > 0
+    assert not any(active[:settle]) and any(active[settle:])
+    first = int(np.argmax(valid))
+    assert valid[first] and first > settle
+
+
 def test_noise_floor_keeps_filtered_noise_from_being_a_frequency(rig):
     """y_hat of an unexcited rig is smooth filtered noise: its second differences say "no
     noise", so without the observer's floor the estimator reports frequencies from it."""

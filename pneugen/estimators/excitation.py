@@ -9,12 +9,20 @@ pressure step, and y_hat carries a short error. So, at every move (the commanded
 that acts changes):
 
 - every chain stops, and none restarts for `move_settle`: no window spans the move's transient;
+- power-on is a move: the observer converges from its initial state, and its y_hat's
+  transient read as a tone (Fig. 8's 2 Hz as 5-17 Hz from a 50 ms window), so the first window
+  starts after `move_settle` too;
 - the output holds the estimate of the moment of the move, still valid, for up to `move_hold`
   (the excitation's frequency does not change because the valves moved), until a window started
   after the move is usable; the windows are planned from the held estimate. A later gap of the
   estimator (no usable window, within move_hold of its last estimate) is filled the same way.
   For a chirp the held estimate moves along the chirp's rate (phi2): the move's estimate by the
   time since the move, in a later gap the estimator's last estimate by the time since it.
+- when the held estimate is older than move_hold and no window since the last move is complete
+  (moves faster than a window), the output is invalid until one is, and a move meanwhile waits
+  again: the windows that started after the settlings are short, and their estimate (4.02 Hz
+  for 2.81 Hz on a closed-loop up-chirp at f_tr, then 2.47 Hz for 2.88) would be held through
+  the next moves on the wrong pipe.
 
 Backend-neutral like the windowed step (numpy or CasADi SX through `ops`).
 """
@@ -51,7 +59,9 @@ class MoveAwareEstimator:
         return self.est.layout.size + len(EXTRA)
 
     def initial_state(self) -> list[float]:
-        return self.est.initial_state() + [self.initial_config, BIG, 0.0, 0.0, BIG, 0.0]
+        # since = 0: power-on is a move (`pre`). The observer converges from its initial state,
+        # and y_hat's transient reads as a tone, as a move's does
+        return self.est.initial_state() + [self.initial_config, 0.0, 0.0, 0.0, BIG, 0.0]
 
     # The step is three pieces around the windowed estimator's (`WindowedEstimator.step`):
     # `pre` (noise floor, move detection: on the globals and EXTRA), the windowed step, the
@@ -87,7 +97,10 @@ class MoveAwareEstimator:
             g2["noise"] = ops.fmax(g["noise"], noise_floor)
         moved = config != last
         f_hold = ops.where(moved, g["f_out"], f_hold)
-        v_hold = ops.where(moved, g["valid"], v_hold)
+        # a move while the output waits for a complete window (`post`: the held estimate too old)
+        # waits again
+        waiting = ops.land(v_hold > 0.5, since_est >= self.hold)
+        v_hold = ops.where(moved, ops.fmax(g["valid"], ops.where(waiting, 1.0, 0.0)), v_hold)
         since = ops.where(moved, 0.0, ops.fmin(since + 1.0, BIG))
         y_in, y_mean = self.dc_block(y, y_mean, ops)
         return g2, [config, since, f_hold, v_hold, since_est, y_mean], since < self.settle, y_in
@@ -120,7 +133,7 @@ class MoveAwareEstimator:
 
     def post(self, g: dict, extra: list, outs: list, ops=NumpyOps):
         """(globals, EXTRA, outputs) after the windowed step: the held estimate while no window
-        planned after the move is usable."""
+        planned after the move is usable, for at most move_hold; then invalid until one is."""
         _, since, f_hold, v_hold, since_est, y_mean = extra
         f_est, v_est = outs[0], outs[1]
         # held until the first window planned after the settling is complete (a window that
@@ -129,11 +142,15 @@ class MoveAwareEstimator:
             f_hold, self.cfg.f_min)
         held = ops.land(ops.land(since_est < self.hold, v_hold > 0.5),
                         ops.lor(since < full, v_est < 0.5))
-        since_est = ops.where(held, ops.fmin(since_est + 1.0, BIG),
+        # no window since the last move is complete and the held estimate is too old: invalid
+        # (moves faster than a window; the short windows' estimate is not issued)
+        blank = ops.land(ops.land(v_hold > 0.5, since < full), ops.lnot(held))
+        keep = ops.lor(held, blank)
+        since_est = ops.where(keep, ops.fmin(since_est + 1.0, BIG),
                               ops.where(v_est > 0.5, 0.0, ops.fmin(since_est + 1.0, BIG)))
         # the episode ends at the first estimate of its own after the move: a later invalid
         # gap is the windowed estimator's own (the move's held estimate is not issued again)
-        v_hold = ops.where(held, v_hold, ops.where(v_est > 0.5, 0.0, v_hold))
+        v_hold = ops.where(keep, v_hold, ops.where(v_est > 0.5, 0.0, v_hold))
         f_held = f_hold
         if self.est.layout.chirp:
             # a chirp goes on while the valves move: along its rate (phi2 / pi Hz/s per s), the
@@ -144,9 +161,9 @@ class MoveAwareEstimator:
             rate = outs[3] * (1.0 / (math.pi * self.cfg.sample_rate))
             f_held = ops.where(since < full, f_hold + rate * since, f_est + rate)
             f_held = ops.fmin(ops.fmax(f_held, self.cfg.f_min), self.cfg.f_max)
-        f = ops.where(held, f_held, f_est)
-        v = ops.where(held, 1.0, v_est)
-        # while held, the windows are planned from the held estimate
+        f = ops.where(keep, f_held, f_est)
+        v = ops.where(held, 1.0, ops.where(blank, 0.0, v_est))
+        # while held or waiting, the windows are planned from the held estimate
         g2 = dict(g)
         g2["f_out"] = f
         g2["valid"] = v
