@@ -130,9 +130,8 @@ class EstimatorConfig:
                                "6.5 % without; docs/estimators.md)")
 
     move_settle: float = param("s", in_range(0.0, 1.0), default=0.1,
-                               doc="observer source: after a valve move, and after power-on, "
-                                   "no window starts for this long (the move's transient in "
-                                   "y_hat, the observer's start)")
+                               doc="observer source: after a valve move no window starts for "
+                                   "this long (the move's transient in y_hat)")
     move_hold: float = param("s", in_range(0.0, 10.0), default=1.0,
                              doc="observer source: after a move the estimate of the moment of "
                                  "the move is held (valid) at most this long, until a window "
