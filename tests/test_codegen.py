@@ -510,8 +510,8 @@ def test_valves_override_python_equals_double_c(rig, board_libs, tmp_path):
     # brake on an invalid estimate 3.7 % against 94 %, mean 0.8 against 10.4 %, rms 0.81
     # against 1.37 mm, 11 moves against 1 (not told, the observer diverged and the paper law,
     # which does not brake, acted: the move count says nothing, the response does)
-    # Since moves faster than a window wait for a complete one (the loop's moves before the
-    # fault differ): f_hat error max 13-15 % against 42-47 %, mean 2.0
+    # Since power-on is a move and moves faster than a window wait for a complete one (the
+    # loop's moves before the fault differ): f_hat error max 13-15 % against 42-47 %, mean 2.0
     # against 6.3 %, rms 1.48 against 1.40 mm, 1 move against 7-9. The law was told and stayed
     # healthy, but it had spent its move budget (switch_burst) on the 2 -> 4.5 Hz change at 3 s
     # and could not brake the wide pipe's ringing after the recovery; the paper law, acting for

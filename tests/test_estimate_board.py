@@ -3,13 +3,17 @@ reconstructs y_hat, the move-aware estimator estimates the frequency from it (is
 
 import csv
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from pneugen.control.laws import layout
+from pneugen.identify.mass import startup_rig
+from pneugen.model import numeric
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.loop import run_closed
+from pneugen.sim.run import damping_for_ratio, with_damping
 from pneugen.sim.scenario import load_scenario
 
 from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
@@ -72,9 +76,9 @@ def test_board_estimate_and_reconstruction(board_run):
         # estimates hide it). Since the law waits after a step of the estimate
         # (`estimate_settle`) it makes fewer damping pairs in the 4.5 Hz segment and that
         # jitter shows: 2.03 % of the samples (two windows 2.1-2.3 % off) against 0.6 % before.
-        # Since moves faster than a window wait for a complete one the windows are timed
-        # differently (the recording's moves at 10-12 s); measured 2.7 % at this test's seed
-        # with the power-on settle tried with it (docs/estimators.md), the largest error 2.6 %
+        # Since power-on is a move and moves faster than a window wait for a complete one, the
+        # windows are timed differently: over ten noise seeds of this recording 1.1 % on average
+        # (0.7 % before), 2.7 % at this test's seed (1.3 %); the largest error 2.6 %
         assert out <= 0.03 and err < 0.03
     late = t > 2.0
     rel = np.sqrt(np.mean((y_hat[late] - r.y[late]) ** 2) / np.mean(r.y[late] ** 2))
@@ -123,3 +127,23 @@ def _write_lines(path, lines):
     path.write_text("\n".join(lines) + "\n")
     return path
 
+
+def test_a_tone_started_at_power_on_is_estimated_on_its_side_of_f_tr(rig):
+    """pw_near's first 3 s (2.3 Hz, 2 mm, below f_tr = 2.63 Hz from t = 0), measured as the
+    board does, at 5 % damping. While the board's observer converged, a window of its y_hat read
+    3.6 Hz, on the wide pipe's side, and the law made 16 moves on it before a fresh estimate
+    (the oracle makes none). Power-on is a move for the estimator now: the first estimate is on
+    the narrow side and the law does not move."""
+    r = with_damping(rig, damping_for_ratio(rig, 0.05))
+    ex = build_excitation(load_scenario(ROOT / "models" / "scenarios" / "pw_near.toml"), r,
+                          r.estimator.sample_rate)
+    n = 3000
+    ex = dataclasses.replace(ex, t=ex.t[:n], y=ex.y[:n], yd=ex.yd[:n], noise=ex.noise[:n],
+                             f_true=ex.f_true[:n])
+    res = run_closed(r, ex, "response", False, startup_rig(r), design_rig=r)
+    f_tr = math.sqrt(numeric.value(r, "omega_tr_sq")) / (2 * math.pi)
+    first = res.f_hat[np.argmax(res.valid)]
+    moves = int(np.count_nonzero(np.diff(res.pipe) != 0))
+    assert res.valid.any()
+    assert first < f_tr and abs(first / 2.3 - 1) < 0.1, (first, f_tr)
+    assert moves == 0

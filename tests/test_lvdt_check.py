@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pneugen.control.laws import loop_law
-from pneugen.control.lvdt_check import LvdtCheck, settle_samples
+from pneugen.control.lvdt_check import STATE, LvdtCheck, settle_samples
 from pneugen.errors import ModelFileError
 from pneugen.estimators.windowed import BIG, NumpyOps
 from pneugen.model.rigfile import load_rig, parse_rig
@@ -43,11 +43,19 @@ def _check(**kw):
     return LvdtCheck(cfg, [2000.0, BIG]), cfg
 
 
-def _run(chk, n, x, f_x=2.26, valid=1.0, noise=5e-9, acting=0.0, since0=1e6, C=None):
-    C = chk.initial_state() if C is None else C
+def _after_start():
+    """The check's initial state, as long after power-on as the start-up hold lasts."""
+    C = LvdtCheck.initial_state()
+    C[STATE.index("since_start")] = BIG
+    return C
+
+
+def _run(chk, n, x, f_x=2.26, valid=1.0, noise=5e-9, acting=0.0, since0=1e6, C=None, y=None):
+    C = _after_start() if C is None else C
+    y = x if y is None else y
     for i in range(n):
         C, f_l, ok = chk.step(C, f_x, valid, noise, x[i % len(x)], 1.0, acting, since0 + i,
-                              NumpyOps)
+                              y[i % len(y)], NumpyOps)
     return C, f_l, ok
 
 
@@ -66,6 +74,39 @@ def test_the_check_holds_only_a_small_settled_response_with_a_recent_lvdt_estima
     hold = int(cfg.lvdt_check_hold * FS)
     assert _run(chk, hold, small, valid=0.0, C=C)[2] == 1.0
     assert _run(chk, hold + 2, small, valid=0.0, C=C)[2] == 0.0
+
+
+def test_power_on_is_a_move_and_a_small_base_motion_holds_the_target_until_it_has_settled():
+    """Until the configuration at power-on has settled (2 s here) a base motion small against
+    y_hat's noise holds the target where it is (ok, f_lvdt = 0: no side), whatever either
+    estimate reads; a large base motion does not, even with a small response. Then the rule of
+    a settled configuration: power-on counts as its last move."""
+    cfg = load_rig(MODEL).estimator
+    y_noise = [(0.1e-3) ** 2, (0.5e-3) ** 2]  # y_hat's white-equivalent noise, narrow and wide
+    chk = LvdtCheck(cfg, [2000.0, BIG], 0, y_noise, 100.0)
+    t = np.arange(3000) / FS
+    small = 0.1e-3 * np.sin(2 * np.pi * 2.26 * t)  # on the LVDT and as the base motion
+    base = 1.1e-3 * np.sin(2 * np.pi * 6.4 * t)  # 0.78 mm rms: above 5 x 0.1 mm
+    C0 = LvdtCheck.initial_state()
+    for n in (1, 500, 1998):
+        C, f_l, ok = _run(chk, n, small, f_x=3.8, C=list(C0))
+        assert ok == 1.0 and f_l == 0.0, n
+        assert C[STATE.index("f_lvdt")] == pytest.approx(3.8)  # filtered meanwhile
+    # a large base motion: the estimate on y_hat decides; not before y_start (the observer's
+    # own start), and y_hat's mean square is the mean since then (no low-pass lag)
+    assert _run(chk, 100, small, C=list(C0), y=base)[2] == 1.0
+    assert _run(chk, 110, small, C=list(C0), y=base)[2] == 0.0
+    # on the wide pipe the floor is higher: the same base motion is small there
+    assert _run(chk, 500, small, acting=1.0, C=list(C0), y=base)[2] == 1.0
+    # after the hold: the rule; the last move was power-on, 2 s ago (the narrow pipe settled)
+    C, f_l, ok = _run(chk, 2001, small, f_x=3.8, C=list(C0))
+    assert ok == 1.0 and f_l == pytest.approx(3.8)
+    assert _run(chk, 2001, small, acting=1.0, C=list(C0))[2] == 0.0  # the wide pipe: never
+    # a configuration at power-on that settles later holds longer; no floor: no hold
+    late = LvdtCheck(cfg, [2000.0, 2500.0], 1, y_noise, 100.0)
+    assert _run(late, 2200, small, acting=1.0, C=list(C0))[1] == 0.0
+    assert _run(late, 2600, small, acting=1.0, C=list(C0))[1] == pytest.approx(2.26)
+    assert _run(LvdtCheck(cfg, [2000.0, BIG]), 500, small, f_x=3.8, C=list(C0))[1] == 3.8
 
 
 def test_the_lvdt_estimate_is_low_passed_and_starts_at_its_first_value():

@@ -208,6 +208,27 @@ def test_moves_faster_than_a_window_leave_the_estimate_invalid_not_short(rig):
     assert np.all(v[moves[-1] + full:] == 1.0) and np.all(f[moves[-1] + full:] == 4.0)
 
 
+def test_power_on_is_a_move_no_window_spans_the_observers_start(rig):
+    """At power-on the observer converges from its initial state; its y_hat's transient is a
+    move's: no chain runs for move_settle, and the first estimate comes from a window started
+    after it (a 50 ms window of that transient read 5-17 Hz on Fig. 8's 2 Hz; pw_near's 3.6 Hz
+    for 2.3 Hz made the law move 16 times on it)."""
+    ma = MoveAwareEstimator(rig.estimator, 0)
+    fs = rig.estimator.sample_rate
+    t = np.arange(int(0.6 * fs)) / fs
+    y = 2e-3 * np.sin(2 * np.pi * 2.3 * t) + 4e-4 * np.exp(-t / 0.02) * np.sin(2 * np.pi * 17 * t)
+    state, valid, active = ma.initial_state(), [], []
+    for yk in y:
+        state, o = ma.step(state, yk, 0.0, NumpyOps)
+        valid.append(o[1] > 0.5)
+        active.append(max(state[i] for i in ma._active))
+    settle = int(ma.settle)
+    assert settle == round(rig.estimator.move_settle * fs) and settle > 0
+    assert not any(active[:settle]) and any(active[settle:])
+    first = int(np.argmax(valid))
+    assert valid[first] and first > settle
+
+
 def test_noise_floor_keeps_filtered_noise_from_being_a_frequency(rig):
     """y_hat of an unexcited rig is smooth filtered noise: its second differences say "no
     noise", so without the observer's floor the estimator reports frequencies from it."""

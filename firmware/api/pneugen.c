@@ -354,9 +354,9 @@ static void front_commit(const casadi_real *track, casadi_real *track_next, casa
 
 #if PNEUGEN_LVDT_CHECK
 /* front 4: the LVDT cross-check (control/lvdt_check.py, BoardFront._check): the estimator on the
- * LVDT itself, then the check's step on its output, against the tracking at the sample's start;
- * its (f_lvdt, lvdt_ok) go to the law */
-static void lvdt_check(casadi_real lvdt) {
+ * LVDT itself, then the check's step on its output, against the tracking at the sample's start,
+ * and y_hat (its start-up hold's gate); its (f_lvdt, lvdt_ok) go to the law */
+static void lvdt_check(casadi_real lvdt, casadi_real y_hat) {
   casadi_real yv, good, w0, f0, L0, f, v, q, noise;
   est_input(&ex, lvdt, &yv, &good);
   est_chains(&ex, &yv, &good, &w0, &f0, &L0);
@@ -369,6 +369,7 @@ static void lvdt_check(casadi_real lvdt) {
   arg[4] = &yv;
   arg[5] = &good;
   arg[6] = TRACK;
+  arg[7] = &y_hat;
   res[0] = CHECK_NEXT;
   res[1] = &last.f_lvdt;
   res[2] = &last.lvdt_ok;
@@ -399,7 +400,7 @@ static void estimate(casadi_real sample, casadi_real *lvdt, casadi_real *p_gauge
   front_settle(settling);
 #endif
 #if PNEUGEN_LVDT_CHECK
-  lvdt_check(*lvdt);
+  lvdt_check(*lvdt, *y);
 #endif
 }
 

@@ -130,8 +130,9 @@ class EstimatorConfig:
                                "6.5 % without; docs/estimators.md)")
 
     move_settle: float = param("s", in_range(0.0, 1.0), default=0.1,
-                               doc="observer source: after a valve move no window starts for "
-                                   "this long (the move's transient in y_hat)")
+                               doc="observer source: after a valve move, and after power-on, "
+                                   "no window starts for this long (the move's transient in "
+                                   "y_hat, the observer's start)")
     move_hold: float = param("s", in_range(0.0, 10.0), default=1.0,
                              doc="observer source: after a move the estimate of the moment of "
                                  "the move is held (valid) at most this long, until a window "
@@ -166,7 +167,10 @@ class EstimatorConfig:
                                          "this many time constants of its slowest oscillatory "
                                          "mode after the last move (the linearisation's "
                                          "poles; before, the LVDT carries the move's free "
-                                         "response)")
+                                         "response). Power-on is a move, and until the safe "
+                                         "configuration has settled a base motion small against "
+                                         "y_hat's noise (lvdt_check_level times its std) holds "
+                                         "the target where it is")
     lvdt_check_margin: float = param("", in_range(0.0, 0.5), default=0.02,
                                      doc="LVDT cross-check: the LVDT's estimate contradicts a "
                                          "target change unless it is on the new side at both "

@@ -53,7 +53,8 @@ class BoardFront:
         self.xest = self.check = None
         if estimate and cfg.lvdt_check:
             self.xest = WindowedEstimator(self.cfg)
-            self.check = LvdtCheck(self.cfg, settle_samples(design_rig, restrictions, self.cfg))
+            self.check = LvdtCheck(self.cfg, settle_samples(design_rig, restrictions, self.cfg),
+                                   safe, self.observer.d.y_noise, self.est.settle)
         self._nx = 0 if self.xest is None else self.xest.layout.size + len(CHECK_STATE)
 
     @property
@@ -79,9 +80,9 @@ class BoardFront:
         if self.est is None:
             return (upd, [], None), [None, None, None, y_hat]
         es_next, outs = self.est.step([S[i] for i in range(ne)], y_hat, last, CasadiOps, floor)
-        return (upd, es_next, self._check(S, lvdt)), [*outs, y_hat]
+        return (upd, es_next, self._check(S, lvdt, y_hat)), [*outs, y_hat]
 
-    def _check(self, S, lvdt):
+    def _check(self, S, lvdt, y_hat):
         """The LVDT cross-check of one sample: (its next state, f_lvdt, ok), or None."""
         if self.xest is None:
             return None
@@ -90,7 +91,7 @@ class BoardFront:
         xs_next, xo, (noise, yv, good) = self.xest.step_with_input(xs, lvdt, CasadiOps)
         C = [S[n + 3 + nw + i] for i in range(len(CHECK_STATE))]
         c_next, f_l, ok = self.check.step(C, xo[0], xo[1], noise, yv, good, S[n], S[n + 2],
-                                          CasadiOps)
+                                          y_hat, CasadiOps)
         return [*xs_next, *c_next], f_l, ok
 
     @staticmethod
@@ -277,12 +278,13 @@ class BoardFront:
         """front_check: the LVDT cross-check's step after the LVDT estimator's (its own input
         and output pieces, `est_input` / `est_output` on a second state in the C API)."""
         C, T = ca.SX.sym("check", len(CHECK_STATE)), ca.SX.sym("track", 3)
-        fx, vx, nx, yv, good = (ca.SX.sym(n) for n in ("f_x", "valid_x", "noise_x", "yv", "good"))
+        names = ("f_x", "valid_x", "noise_x", "yv", "good", "y_hat")
+        fx, vx, nx, yv, good, y = (ca.SX.sym(n) for n in names)
         c_next, f_l, ok = self.check.step([C[i] for i in range(C.numel())], fx, vx, nx, yv, good,
-                                          T[0], T[2], CasadiOps)
-        return ca.Function(f"{prefix}front_check", [C, fx, vx, nx, yv, good, T],
+                                          T[0], T[2], y, CasadiOps)
+        return ca.Function(f"{prefix}front_check", [C, fx, vx, nx, yv, good, T, y],
                            [ca.vertcat(*c_next), f_l, ok],
-                           ["check", "f_x", "valid_x", "noise_x", "yv", "good", "track"],
+                           ["check", *names[:5], "track", "y_hat"],
                            ["check_next", "f_lvdt", "lvdt_ok"])
 
     def initial_parts(self) -> dict[str, list[float]]:

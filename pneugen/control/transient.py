@@ -663,7 +663,8 @@ class TransientLaw:
     def _keep(self, lvdt_check):
         """The target's hold of the LVDT cross-check: keep(current, coefficients) true where ok
         and the LVDT's estimate f_lvdt is not on another configuration's side at both f (1 - m)
-        and f (1 + m) (m: `[estimator] lvdt_check_margin`); None without the check."""
+        and f (1 + m) (m: `[estimator] lvdt_check_margin`); f_lvdt = 0 (none yet: the start-up
+        hold, `control.lvdt_check`) is on no side. None without the check."""
         if lvdt_check is None:
             return None
         f_l, ok = lvdt_check
@@ -672,7 +673,7 @@ class TransientLaw:
 
         def keep(cur, cf):
             lo, hi = (best(f_l * k, CasadiOps, cf) for k in (1.0 - m, 1.0 + m))
-            other = ca.logic_and(lo == hi, lo != cur)
+            other = ca.logic_and(ca.logic_and(lo == hi, lo != cur), f_l > 0.0)
             return ca.logic_and(ok > 0.5, ca.logic_not(other))
         return keep
 

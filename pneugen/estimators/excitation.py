@@ -9,6 +9,9 @@ pressure step, and y_hat carries a short error. So, at every move (the commanded
 that acts changes):
 
 - every chain stops, and none restarts for `move_settle`: no window spans the move's transient;
+- power-on is a move: the observer converges from its initial state, and its y_hat's
+  transient read as a tone (Fig. 8's 2 Hz as 5-17 Hz from a 50 ms window), so the first window
+  starts after `move_settle` too;
 - the output holds the estimate of the moment of the move, still valid, for up to `move_hold`
   (the excitation's frequency does not change because the valves moved), until a window started
   after the move is usable; the windows are planned from the held estimate. A later gap of the
@@ -56,7 +59,9 @@ class MoveAwareEstimator:
         return self.est.layout.size + len(EXTRA)
 
     def initial_state(self) -> list[float]:
-        return self.est.initial_state() + [self.initial_config, BIG, 0.0, 0.0, BIG, 0.0]
+        # since = 0: power-on is a move (`pre`). The observer converges from its initial state,
+        # and y_hat's transient reads as a tone, as a move's does
+        return self.est.initial_state() + [self.initial_config, 0.0, 0.0, 0.0, BIG, 0.0]
 
     # The step is three pieces around the windowed estimator's (`WindowedEstimator.step`):
     # `pre` (noise floor, move detection: on the globals and EXTRA), the windowed step, the
