@@ -109,6 +109,27 @@ def test_power_on_is_a_move_and_a_small_base_motion_holds_the_target_until_it_ha
     assert _run(LvdtCheck(cfg, [2000.0, BIG]), 500, small, f_x=3.8, C=list(C0))[1] == 3.8
 
 
+def test_the_start_up_hold_ends_at_lvdt_check_start_max_on_a_safe_pipe_that_never_settles():
+    """A model file may make a barely damped pipe the safe one (settle: minutes, or BIG without
+    a decaying mode); the start-up hold then ends at lvdt_check_start_max, not with it."""
+    cfg = dataclasses.replace(load_rig(MODEL).estimator, lvdt_check_start_max=1.5)
+    y_noise = [(0.1e-3) ** 2, (0.5e-3) ** 2]
+    t = np.arange(3000) / FS
+    small = 0.1e-3 * np.sin(2 * np.pi * 2.26 * t)
+    C0 = LvdtCheck.initial_state()
+    for settle in (BIG, 178.0 * FS):
+        chk = LvdtCheck(cfg, [2000.0, settle], 1, y_noise, 100.0)
+        assert chk.start == 1500.0
+        assert _run(chk, 1499, small, f_x=3.8, acting=1.0, C=list(C0))[1:] == (0.0, 1.0)
+        # then the rule: the wide pipe has not settled, so nothing holds the target
+        assert _run(chk, 1501, small, f_x=3.8, acting=1.0, C=list(C0))[2] == 0.0
+    # a safe pipe that settles before the cap keeps its own settle
+    chk = LvdtCheck(cfg, [1000.0, BIG], 0, y_noise, 100.0)
+    assert chk.start == 1000.0
+    assert _run(chk, 999, small, f_x=3.8, C=list(C0))[1] == 0.0
+    assert _run(chk, 1001, small, f_x=3.8, C=list(C0))[1] == pytest.approx(3.8)
+
+
 def test_the_lvdt_estimate_is_low_passed_and_starts_at_its_first_value():
     chk, cfg = _check()
     C, f_l, _ = _run(chk, 1, [0.0], f_x=3.0)
@@ -139,7 +160,9 @@ def test_fig10b_keeps_the_narrow_pipe_with_the_lvdt_check_and_leaves_it_without(
 
 
 @pytest.mark.parametrize("key,value", [("lvdt_check_level", -1.0), ("lvdt_check_time", 0.0),
-                                       ("lvdt_check_margin", 0.9), ("lvdt_check", 3)])
+                                       ("lvdt_check_margin", 0.9), ("lvdt_check", 3),
+                                       ("lvdt_check_start_max", -1.0),
+                                       ("lvdt_check_start_max", 1e3)])
 def test_the_check_keys_are_range_checked(key, value):
     text = MODEL.read_text().replace("[estimator]", f"[estimator]\n{key} = {value}", 1)
     with pytest.raises(ModelFileError, match=key):

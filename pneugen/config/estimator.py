@@ -170,7 +170,13 @@ class EstimatorConfig:
                                          "response). Power-on is a move, and until the safe "
                                          "configuration has settled a base motion small against "
                                          "y_hat's noise (lvdt_check_level times its std) holds "
-                                         "the target where it is")
+                                         "the target where it is (at most "
+                                         "lvdt_check_start_max)")
+    lvdt_check_start_max: float = param("s", in_range(0.0, 100.0), default=5.0,
+                                        doc="LVDT cross-check: the start-up hold lasts the safe "
+                                            "configuration's settle (lvdt_check_settle) but at "
+                                            "most this long: a barely damped safe pipe settles "
+                                            "in minutes, one without a decaying mode never")
     lvdt_check_margin: float = param("", in_range(0.0, 0.5), default=0.02,
                                      doc="LVDT cross-check: the LVDT's estimate contradicts a "
                                          "target change unless it is on the new side at both "

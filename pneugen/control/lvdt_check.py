@@ -25,7 +25,8 @@ f (1 - m) and f (1 + m), m = `lvdt_check_margin` (`TransientLaw._keep`).
 Power-on is a move for the check: the plant starts from rest, and the LVDT carries the start's
 free response as it carries a move's (at Fig. 10(b) its first estimates read 2.7-4.2 Hz for
 2.26 Hz by the noise seed). And until the configuration at power-on (the safe one) has settled,
-`lvdt_check_settle` of its time constants, a small base motion holds the target where it is,
+`lvdt_check_settle` of its time constants (at most `lvdt_check_start_max`: a barely damped
+safe pipe settles in minutes), a small base motion holds the target where it is,
 whatever either estimate says (ok, and f_lvdt = 0: no side): y_hat's rms (its mean square
 since the end of the estimator's `move_settle` after power-on: no low-pass lag) below
 `lvdt_check_level` times the white-equivalent std of its noise (the observer's noise floor of
@@ -69,14 +70,15 @@ class LvdtCheck:
     def __init__(self, cfg: EstimatorConfig, settle: list[float], initial: int = 0,
                  y_noise=None, y_start: float = 0.0):
         """settle: per configuration, `settle_samples`; initial: the configuration at power-on
-        (the safe one): the start-up hold lasts its settle; y_noise: per configuration, the
-        white-equivalent noise variance of y_hat (the observer's floor; None: no start-up
-        hold); y_start: samples after power-on before y_hat's mean square starts (the
+        (the safe one): the start-up hold lasts its settle, at most lvdt_check_start_max;
+        y_noise: per configuration, the white-equivalent noise variance of y_hat (the
+        observer's floor; None: no start-up hold); y_start: samples after power-on before y_hat's mean square starts (the
         estimator's move_settle: the observer's own start transient)."""
         fs = cfg.sample_rate
         self.cfg = cfg
         self.settle = [float(v) for v in settle]
-        self.start = self.settle[int(initial)] if y_noise is not None else 0.0
+        cap = math.floor(cfg.lvdt_check_start_max * fs + 0.5)
+        self.start = min(self.settle[int(initial)], cap) if y_noise is not None else 0.0
         self.y_noise = [0.0] * len(settle) if y_noise is None else [float(v) for v in y_noise]
         self.y_start = float(y_start)
         self.a_rms = 1.0 / (cfg.lvdt_check_rms_time * fs)
