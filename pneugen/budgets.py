@@ -60,9 +60,9 @@ STEP = {"instructions_per_sample": 3000, "code_bytes": 16 * 1024}
 # covariance propagated, `observer_gain = "propagated"`: the steady gains cost closed-loop
 # targets, docs/laws.md "Observers"; docs/firmware.md: the cost per piece and per variant)
 STEP_CEILING = {"instructions_per_sample": {"harmonic": 7300, "chirp": 7950},
-                "code_bytes": {"harmonic": 26 * 1024 + 512, "chirp": 28 * 1024}}
+                "code_bytes": {"harmonic": 26 * 1024 + 512, "chirp": 28 * 1024 + 256}}
 # (the start-up hold of the LVDT cross-check: 26,266 -> 26,682 B harmonic, 28,230 -> 28,646 B
-# chirp)
+# chirp; the clipped innovation of its low-pass, `lvdt_check_clip`: 26,766 and 28,730 B)
 
 
 def step_limits(kind: str) -> dict:
@@ -107,3 +107,7 @@ BOARD = {"piecewise_rms_over_oracle": 1.05, "piecewise_moves_factor": 1.5,
          "piecewise_moves_extra": 2, "piecewise_wrong_factor": 2.0,
          "piecewise_wrong_extra_s": 0.3, "chirp_rms_over_opt": 0.85, "chirp_peak_over_opt": 1.10,
          "chirp_moves_per_s": 5.0, "passive_rms_over_best_pipe": 1.0}
+# relative round-off of an rms compared with another run's: an adaptive run that never moves is
+# the pipe it starts on, summed in another order (the physical fig10b: 0 moves, 2.4e-14 above
+# the narrow pipe's rms, which a strict <= failed)
+RMS_ROUND_OFF = 1e-9

@@ -60,6 +60,11 @@ def test_board_checks_apply_issue_13s_targets_per_kind():
     assert says("fig9", "moves per") == "FAIL"  # 6 > 5 per second
     assert says("fig10b", "rms") == "FAIL"     # 0.11 > narrow's 0.10 (not C_r,opt's 0.05)
     assert len(lines) == 7
+    # a run that never moved is its pipe to round-off (the physical fig10b: 2.4e-14 above it)
+    for rms, verdict in ((0.10 * (1 + 2.4e-14), "PASS"), (0.10 * 1.001, "FAIL")):
+        rows[4] = _row("fig10b", "adaptive:transient", rms)
+        lines = board_checks(rows)
+        assert says("fig10b", "rms") == verdict, rms
 
 
 def test_a_board_run_that_stopped_fails_whatever_its_figures():

@@ -131,12 +131,42 @@ def test_the_start_up_hold_ends_at_lvdt_check_start_max_on_a_safe_pipe_that_neve
 
 
 def test_the_lvdt_estimate_is_low_passed_and_starts_at_its_first_value():
-    chk, cfg = _check()
+    chk, cfg = _check(lvdt_check_clip=10.0)  # the plain low-pass
     C, f_l, _ = _run(chk, 1, [0.0], f_x=3.0)
     assert f_l == 3.0
     n = int(cfg.lvdt_check_time * FS)
     _, f_l, _ = _run(chk, n, [0.0], f_x=2.0, C=C)
     assert f_l == pytest.approx(2.0 + np.exp(-1.0), rel=2e-3)  # one time constant
+
+
+def test_wild_lvdt_windows_do_not_carry_the_low_pass_across_f_tr_and_a_true_change_is_followed():
+    """Each valid estimate moves the low-pass by at most lvdt_check_clip of its value (times the
+    gain): fig10b's burst (noise seed 7: 20 windows at 10.9 Hz, 30 at 7 Hz, for 2.3 Hz) carried
+    the plain low-pass to 3.5 Hz, across f_tr (2.63 Hz); clipped, it moves by a few per cent. A
+    true step of the frequency (2.3 -> 3.0 Hz) is followed within a second."""
+    chk, cfg = _check()
+    plain, _ = _check(lvdt_check_clip=10.0)
+    C0, f0, _ = _run(chk, 1, [0.0], f_x=2.3)
+    out = {}
+    for name, c in (("clipped", chk), ("plain", plain)):
+        C, _, _ = _run(c, 20, [0.0], f_x=10.9, C=list(C0))
+        out[name] = _run(c, 30, [0.0], f_x=7.0, C=C)[1]
+    assert out["plain"] > 2.63 * 1.02, out  # the failure: across f_tr and its margin
+    # clipped: each of the 50 moves it by the limit, 0.1 x its value x the gain (1 / 200)
+    slew = (1.0 + cfg.lvdt_check_clip / (cfg.lvdt_check_time * FS)) ** 50
+    assert out["clipped"] == pytest.approx(f0 * slew, rel=1e-9) and out["clipped"] < 2.4, out
+    # a true change: within 1 % of 3.0 Hz a second later, and not before 0.4 s (the slew limit)
+    f_l = [_run(chk, n, [0.0], f_x=3.0, C=list(C0))[1] for n in (400, 1000)]
+    assert f_l[0] < 0.97 * 3.0 and f_l[1] == pytest.approx(3.0, rel=1e-2), f_l
+    # not during the start-up hold: a wild first window (13 Hz: the start's free response and
+    # the noise) is forgotten within it, at the plain low-pass's rate
+    y_noise = [(0.1e-3) ** 2, (0.5e-3) ** 2]
+    start = LvdtCheck(cfg, [2000.0, BIG], 0, y_noise, 100.0)
+    C = _run(start, 1, [0.0], f_x=13.0, C=LvdtCheck.initial_state())[0]
+    C = _run(start, 1900, [0.0], f_x=2.3, C=C)[0]  # still within the hold (2 s)
+    assert C[STATE.index("f_lvdt")] == pytest.approx(2.3, rel=1e-3)
+    C = _run(chk, 1, [0.0], f_x=13.0, C=LvdtCheck.initial_state())[0]  # no hold: clipped
+    assert _run(chk, 1000, [0.0], f_x=2.3, C=C)[1] > 5.0
 
 
 def _fig10b(check: bool, zeta: float = 0.0):
@@ -162,7 +192,8 @@ def test_fig10b_keeps_the_narrow_pipe_with_the_lvdt_check_and_leaves_it_without(
 @pytest.mark.parametrize("key,value", [("lvdt_check_level", -1.0), ("lvdt_check_time", 0.0),
                                        ("lvdt_check_margin", 0.9), ("lvdt_check", 3),
                                        ("lvdt_check_start_max", -1.0),
-                                       ("lvdt_check_start_max", 1e3)])
+                                       ("lvdt_check_start_max", 1e3),
+                                       ("lvdt_check_clip", 0.0)])
 def test_the_check_keys_are_range_checked(key, value):
     text = MODEL.read_text().replace("[estimator]", f"[estimator]\n{key} = {value}", 1)
     with pytest.raises(ModelFileError, match=key):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..budgets import BOARD
+from ..budgets import BOARD, RMS_ROUND_OFF
 from ..budgets import LAWS as TARGETS
 from ..budgets import verdict
 from ..identify.mass import startup_rig
@@ -226,8 +226,9 @@ def board_checks(rows: list, law: str = "transient") -> list[str]:
                      m != "passive:optimal"]
             best = min(pipes, key=lambda r: r["rms_mm"])
             out.append(verdict(f"{tag}: rms <= the best pipe's ({best['mode'].split(':')[1]}, "
-                               f"{best['rms_mm']:.3f} mm; ratio)", a["rms_mm"] / best["rms_mm"],
-                               BOARD["passive_rms_over_best_pipe"]))
+                               f"{best['rms_mm']:.3f} mm; ratio, to round-off)",
+                               a["rms_mm"] / best["rms_mm"],
+                               BOARD["passive_rms_over_best_pipe"] * (1.0 + RMS_ROUND_OFF)))
         out += board_stopped(a, tag)
     return out
 

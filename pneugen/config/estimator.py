@@ -159,6 +159,13 @@ class EstimatorConfig:
     lvdt_check_time: float = param("s", in_range(1e-3, 100.0), default=0.2,
                                    doc="LVDT cross-check: time constant of the low-pass of the "
                                        "LVDT's valid estimates")
+    lvdt_check_clip: float = param("", in_range(1e-3, 10.0), default=0.1,
+                                   doc="LVDT cross-check: each valid LVDT estimate moves the "
+                                       "low-pass at most this fraction of its value (times "
+                                       "the low-pass gain): a few dozen wild windows (10 Hz "
+                                       "for 2.3 Hz at 0.05 mm) do not carry it across f_tr; a "
+                                       "true change is followed at this fraction per "
+                                       "lvdt_check_time (10: the plain low-pass)")
     lvdt_check_hold: float = param("s", in_range(0.0, 10.0), default=0.3,
                                    doc="LVDT cross-check: the LVDT's estimate counts this long "
                                        "after its last valid sample")

@@ -17,7 +17,14 @@ it only ever holds a target back, and only where all of these hold:
 - settled: `lvdt_check_settle` time constants of the acting configuration's slowest
   oscillatory mode (the linearisation's poles) since the last move;
 - recent: the LVDT's estimate was valid within `lvdt_check_hold`; its valid estimates are
-  low-passed over `lvdt_check_time` (one wrong window is not a verdict either).
+  low-passed over `lvdt_check_time` (one wrong window is not a verdict either), each one's
+  innovation clipped to `lvdt_check_clip` times the low-pass's value (a robust, Huber-type
+  update): at Fig. 10(b) a few dozen windows of the LVDT noise read 7-11 Hz for 2.3 Hz
+  (noise seed 7, at 11.75 s) and carried the plain low-pass from 2.29 to 3.51 Hz, across f_tr,
+  in 0.25 s; clipped at 10 % they move it by about 0.06 Hz, and a true change is followed at
+  10 % of the value per time constant (50 %/s). Not during the start-up hold (below): the
+  first windows carry the start's free response and the noise (13 Hz for 2.3 Hz on seed 5),
+  and the plain low-pass forgets them within the hold; clipped from the start it took 4 s.
 
 Then the target may leave its side only if the LVDT's estimate is on the new side at both
 f (1 - m) and f (1 + m), m = `lvdt_check_margin` (`TransientLaw._keep`).
@@ -99,19 +106,22 @@ class LvdtCheck:
         mean2 = ops.where(good > 0.5, mean + self.a_rms * dev, mean)
         ms2 = ops.where(good > 0.5, ms + self.a_rms * (dev * dev - ms), ms)
         v = valid_x > 0.5
-        f_l2 = ops.where(v, ops.where(f_l > 0.0, f_l + self.a_f * (f_x - f_l), f_x), f_l)
+        age2 = ops.fmin(age + 1.0, BIG)
+        hold = age2 < self.start
+        # the innovation clipped after the start-up hold (module doc)
+        lim = ops.where(hold, BIG, self.cfg.lvdt_check_clip * f_l)
+        step = ops.fmin(ops.fmax(f_x - f_l, -lim), lim)
+        f_l2 = ops.where(v, ops.where(f_l > 0.0, f_l + self.a_f * step, f_x), f_l)
         since2 = ops.where(v, 0.0, ops.fmin(since_valid + 1.0, BIG))
         need, floor = 0.0, 0.0
         for k, n in enumerate(self.settle):
             need = need + ops.where(acting == float(k), n, 0.0)
             floor = floor + ops.where(acting == float(k), self.y_noise[k], 0.0)
         small = ms2 < self.cfg.lvdt_check_level ** 2 * noise_x
-        age2 = ops.fmin(age + 1.0, BIG)
         settled = ops.fmin(since, age2) >= need  # power-on is a move
         held = ops.land(small, ops.land(settled, ops.land(since2 <= self.hold, f_l2 > 0.0)))
         # the start-up hold (module doc): y_hat's sum of squares over its n_y samples so far
         n_y = age2 - self.y_start
-        hold = age2 < self.start
         use = ops.land(ops.land(n_y > 0.0, hold), ops.fabs(y_hat) < BIG)  # not a fault's NaN
         y_ss2 = ops.where(use, y_ss + y_hat * y_hat, y_ss)
         quiet = y_ss2 <= self.cfg.lvdt_check_level ** 2 * floor * ops.fmax(n_y, 0.0)
