@@ -39,9 +39,10 @@ since the end of the estimator's `move_settle` after power-on: no low-pass lag) 
 `lvdt_check_level` times the white-equivalent std of its noise (the observer's noise floor of
 the acting configuration). There the first short windows on y_hat are a lottery on the noise
 (Fig. 10(b), 0.05 mm: 2.54 Hz, then 3.84 Hz; over nine noise seeds the law left the narrow pipe
-for the wide pipe's resonance on six), and the check has no verdict of its own before then. The gate is on y_hat, not on the LVDT: a tone well above the
-narrow pipe's resonance moves the sprung mass little, but its base motion (1.1 mm at 6.4 Hz)
-is far out of y_hat's noise and its estimate is right at once.
+for the wide pipe's resonance on six), and the check has no verdict of its own before then.
+The gate is on y_hat, not on the LVDT: a tone well above the narrow pipe's resonance moves the
+sprung mass little, but its base motion (1.1 mm at 6.4 Hz) is far out of y_hat's noise and
+its estimate is right at once.
 """
 
 from __future__ import annotations
@@ -79,8 +80,9 @@ class LvdtCheck:
         """settle: per configuration, `settle_samples`; initial: the configuration at power-on
         (the safe one): the start-up hold lasts its settle, at most lvdt_check_start_max;
         y_noise: per configuration, the white-equivalent noise variance of y_hat (the
-        observer's floor; None: no start-up hold); y_start: samples after power-on before y_hat's mean square starts (the
-        estimator's move_settle: the observer's own start transient)."""
+        observer's floor; None: no start-up hold); y_start: samples after power-on before
+        y_hat's mean square starts (the estimator's move_settle: the observer's own start
+        transient)."""
         fs = cfg.sample_rate
         self.cfg = cfg
         self.settle = [float(v) for v in settle]
