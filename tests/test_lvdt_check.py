@@ -169,11 +169,17 @@ def test_wild_lvdt_windows_do_not_carry_the_low_pass_across_f_tr_and_a_true_chan
     assert _run(chk, 1000, [0.0], f_x=2.3, C=C)[1] > 5.0
 
 
-def _fig10b(check: bool, zeta: float = 0.0):
+def _fig10b(check: bool, zeta: float = 0.0, seed: int | None = None, tmp=None, **keys):
     rig = load_rig(MODEL)
-    est = dataclasses.replace(rig.estimator, lvdt_check=check)
+    est = dataclasses.replace(rig.estimator, lvdt_check=check, **keys)
     rig = dataclasses.replace(rig, file=dataclasses.replace(rig.file, estimator=est))
-    sc = load_scenario(ROOT / "models" / "scenarios" / "fig10b.toml")
+    path = ROOT / "models" / "scenarios" / "fig10b.toml"
+    if seed is not None:  # the bench's scenario on another noise seed
+        text = path.read_text()
+        assert "\nseed = 4\n" in text
+        path = tmp / f"fig10b_s{seed}.toml"
+        path.write_text(text.replace("\nseed = 4\n", f"\nseed = {seed}\n"))
+    sc = load_scenario(path)
     s = run_scenario(rig, sc, ["adaptive", "passive:narrow"], progress=False).summary()["modes"]
     return s["adaptive"]["rms_x"], s["passive:narrow"]["rms_x"], s["adaptive"]["switches"]
 
@@ -187,6 +193,16 @@ def test_fig10b_keeps_the_narrow_pipe_with_the_lvdt_check_and_leaves_it_without(
     assert rms0 > 1.3 * narrow and moves0 > 20, (rms0, narrow, moves0)  # the failure
     assert rms <= 1.02 * narrow, (rms, narrow)
     assert moves < moves0 / 4, (moves, moves0)
+
+
+def test_fig10b_on_noise_seed_7_keeps_the_narrow_pipe_with_the_clipped_low_pass(tmp_path):
+    """Seed 7: at 11.75 s a burst of the LVDT's noise windows (7-11 Hz) carried the plain
+    low-pass of the LVDT's estimate across f_tr, and the law followed y_hat to the wide pipe
+    at its resonance; clipped (`lvdt_check_clip`), the check holds the narrow pipe."""
+    rms, narrow, moves = _fig10b(True, seed=7, tmp=tmp_path)
+    rms0, _, moves0 = _fig10b(True, seed=7, tmp=tmp_path, lvdt_check_clip=10.0)
+    assert rms0 > 2.0 * narrow and moves0 > 20, (rms0, narrow, moves0)  # the failure
+    assert rms <= 1.0 * narrow * (1 + 1e-9) and moves == 0, (rms, narrow, moves)
 
 
 @pytest.mark.parametrize("key,value", [("lvdt_check_level", -1.0), ("lvdt_check_time", 0.0),
