@@ -53,6 +53,32 @@ def test_check_cli_reports_a_stale_copy(tmp_path, rig):
     assert "-" in cp.stdout and "+" in cp.stdout  # the diff
 
 
+def _blas_kernels():
+    """OpenBLAS kernels this CPU can run (numpy's x86-64 wheels carry OpenBLAS built for every
+    kernel and pick one by the CPU; OPENBLAS_CORETYPE forces another)."""
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]
+        flags = open("/proc/cpuinfo").read().split()
+    except (OSError, KeyError, TypeError):
+        return []
+    if "openblas" not in blas.lower() or "sse3" not in flags and "pni" not in flags:
+        return []
+    return ["Prescott"] + (["Haswell"] if {"avx2", "fma"} <= set(flags) else []) + (
+        ["SkylakeX"] if "avx512f" in flags else [])
+
+
+def test_a_fresh_generation_does_not_depend_on_the_blas_kernel():
+    """`generate --check` under each BLAS kernel the CPU runs: the committed sources are what
+    every machine generates (numpy.poly's eigenvalue route left kernel-dependent round-off in
+    the forced response's polynomials: an AVX-512 machine found the AVX2 machine's copy stale)."""
+    kernels = _blas_kernels()
+    if len(kernels) < 2:
+        pytest.skip(f"fewer than two OpenBLAS kernels to compare here: {kernels}")
+    for k in kernels:
+        cp = run_cli("generate", "--check", env={"OPENBLAS_CORETYPE": k})
+        assert cp.returncode == 0 and "up to date" in cp.stdout, (k, cp.stdout[:1500], cp.stderr)
+
+
 def test_banner_and_hashes(rig):
     h = (GEN / "pneugen_model.h").read_text()
     assert f'PNEUGEN_MODEL_SHA256 "{rig.sha256}"' in h

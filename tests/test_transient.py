@@ -53,6 +53,36 @@ def test_forced_response_solves_the_sylvester_equation(rig, law):
             assert np.max(np.abs(res)) <= 1e-6 * np.max(np.abs(A @ Pi)), (c.name, f)
 
 
+def test_the_forced_response_polynomials_are_exact_where_the_structure_makes_them_zero(rig, law):
+    """transient._ss2tf (det(sI - A) and adj(sI - A) b, exact on the double entries) on every
+    configuration's A and both columns of B: the transfer functions equal a linear solve at a
+    few s, and every coefficient that the sparsity of A and b makes zero (a sympy derivation on
+    symbols at A's and b's nonzero entries) is exactly 0.0, not numpy.poly's round-off."""
+    import sympy as sp
+
+    from pneugen.control.transient import _ss2tf
+
+    s = sp.Symbol("s")
+    for c in law.d.configs:
+        A, B = N.linear_matrices(rig, c.C_r)
+        n = A.shape[0]
+        As = sp.Matrix(n, n, lambda i, j: sp.Symbol(f"a{i}{j}") if A[i, j] != 0 else 0)
+        for col in range(B.shape[1]):
+            b = B[:, col]
+            num, den = _ss2tf(A, b)
+            for sv in (0.3j, 2.0j, 1.0 + 5.0j):
+                X = np.linalg.solve(sv * np.eye(n) - A, b)
+                got = np.array([np.polyval(r, sv) for r in num]) / np.polyval(den, sv)
+                assert np.allclose(got, X, rtol=1e-9, atol=1e-12 * np.max(np.abs(X))), (c.name, sv)
+            bs = sp.Matrix([sp.Symbol(f"b{i}") if b[i] != 0 else 0 for i in range(n)])
+            adj = (s * sp.eye(n) - As).adjugate() * bs
+            for i in range(n):
+                sym = sp.Poly(sp.expand(adj[i]), s).all_coeffs()[::-1]  # lowest power first
+                for p, cf in enumerate(num[i][::-1]):
+                    if p >= len(sym) or sp.expand(sym[p]) == 0:
+                        assert cf == 0.0, (c.name, col, i, p, cf)
+
+
 def test_forced_x_amplitude_is_the_transmissibility(rig, law):
     """The x row of Pi has modulus |X/Y| of Eq. (8) for every pipe (the derived transfer function)."""
     for k, c in enumerate(law.d.configs[:len(rig.pipes)]):

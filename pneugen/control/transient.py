@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+import sympy as sp
 
 from ..config.timing import Timing
 from ..estimators.windowed import CasadiOps
@@ -111,12 +112,30 @@ def _split_iw(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _ss2tf(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Numerators (one per state) and denominator of (sI - A)^-1 b, as scipy.signal.ss2tf with
-    C = I, D = 0 (the same numpy.poly operations, without importing scipy.signal)."""
-    den = np.poly(A)
-    num = np.array([np.poly(A - np.outer(b, np.eye(len(b))[k])) + (0.0 - 1) * den
-                    for k in range(len(b))])
-    return num, den
+    """Numerators (one per state) and denominator of (sI - A)^-1 b (scipy.signal.ss2tf with C =
+    I, D = 0): det(sI - A) and, by the matrix determinant lemma, the k-th entry of adj(sI - A) b
+    as det(sI - A + b e_k^T) - det(sI - A).
+
+    Computed exactly on the double entries (sympy rationals, Berkowitz's characteristic
+    polynomial), then rounded once: a structurally zero coefficient is exactly zero, and the
+    result does not depend on the machine. (numpy.poly's route through the eigenvalues left
+    round-off of 1e-15 in those coefficients, whose value depended on the CPU's BLAS kernel, so a
+    fresh `pneugen generate` differed between an AVX2 and an AVX-512 machine.)"""
+    n = len(b)
+    s = sp.Symbol("s")
+    Ar = sp.Matrix(n, n, [sp.Rational(float(v)) for v in np.asarray(A, float).ravel()])
+    br = [sp.Rational(float(v)) for v in np.asarray(b, float)]
+
+    def charpoly(M):
+        c = M.charpoly(s).all_coeffs()
+        return [sp.Integer(0)] * (n + 1 - len(c)) + list(c)
+
+    den = charpoly(Ar)
+    num = []
+    for k in range(n):
+        Mk = Ar - sp.Matrix(n, n, lambda i, j: br[i] if j == k else 0)
+        num.append([float(a - d) for a, d in zip(charpoly(Mk), den)])
+    return np.array(num), np.array([float(d) for d in den])
 
 
 def omega_poly(A: np.ndarray, B: np.ndarray, omega_ref: float, norm: float | None = None
