@@ -17,10 +17,11 @@ from pneugen.model.rigfile import load_rig, parse_rig
 from pneugen.sim.excitation import build_excitation
 from pneugen.sim.loop import controller_reference, run_closed
 from pneugen.sim.plant import plant, simulate_fixed, valve_inputs
-from pneugen.sim.run import expand_modes, run_scenario
+from pneugen.identify.mass import startup_rig
+from pneugen.sim.run import damping_for_ratio, expand_modes, run_scenario, with_damping
 from pneugen.sim.scenario import load_scenario
 
-from .helpers import MODEL, ROOT
+from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
 
 
 
@@ -155,6 +156,65 @@ def test_observer_converges_on_the_linear_plant(rig, law, step):
     amp = np.hypot(z[2000:, 4], z[2000:, 5])
     assert np.all(np.abs(amp - 2.0) < 0.04)
     assert np.all(S[2000:, law.layout.index("healthy_for")] > law.d.recover)
+
+
+@pytest.mark.parametrize("f_hat", [2.0, 2.1, 2.4, 1.7])
+def test_the_phasor_turn_reads_the_frequency_the_estimate_misses(rig, law, step, f_hat):
+    """`TransientLaw._phasor`: the law's filter on a 2 Hz tone, told f_hat. Its update turns the
+    phasor by what the measurements ask beyond omega_hat dt, so the low-passed turn `slip`
+    reads the truth: (f_w - f_hat) / f_hat = 2 / f_hat - 1 within 0.015 after 2 s (within
+    0.002 when told the truth), for both the propagated and the steady filter."""
+    S, _ = _simulate(rig, law, step, 3000, f_hat=f_hat)
+    slip = S[2000:, law.layout.index("slip")]
+    rel = -slip / (2 * math.pi * f_hat * law.d.dt)
+    tol = 0.002 if f_hat == 2.0 else 0.015
+    assert np.all(np.abs(rel - (2.0 / f_hat - 1.0)) < tol), (rel.min(), rel.max())
+
+
+def _start_on_a_wrong_first_estimate(tmp_path, check: float):
+    """(adaptive, oracle) on a 6.4 Hz tone of 1.13 mm from rest, 5 % damping, the board's
+    configuration (a random board scenario's first segment, `scripts/board_sweep.py` seed 101:
+    the first window reads 7.72 Hz and is held 1.2 s while moves keep windows from ending)."""
+    rig = load_rig(MODEL)
+    cfg = dataclasses.replace(rig.file.controller, phasor_check=check)
+    rig = with_damping(dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg)),
+                       damping_for_ratio(rig, 0.05))
+    path = tmp_path / "tone_6p4.toml"
+    path.write_text(TONE.format(name="tone_6p4", seed=456, duration=5.0, amplitude=1.127e-3,
+                                frequency=6.399))
+    run = run_scenario(rig, load_scenario(path), ("adaptive:transient", "oracle:transient"),
+                       controller_rig=startup_rig(rig), progress=False, design_rig=rig)
+    out = []
+    for m in ("adaptive:transient", "oracle:transient"):
+        r = run.results[m]
+        late = r.t >= 2.0
+        out.append((len(r.switch_times()), float(np.sqrt(np.mean(r.x[late] ** 2)))))
+    return out
+
+
+def test_no_brake_storm_on_a_first_estimate_the_phasor_contradicts(tmp_path):
+    """Without the phasor check the law brakes on 7.72 Hz for a 6.4 Hz tone: every brake
+    removes free energy that is not there, starts a transient, and keeps the estimator from a
+    new window (25 moves against the oracle's 11; 1.9 x its rms after 2 s). With it (the
+    default) the phasor reads 6.4 Hz, the estimate is contradicted, and the law waits: the
+    oracle's moves and rms."""
+    (mv0, rms0), (mvo, rmso) = _start_on_a_wrong_first_estimate(tmp_path, 0.0)
+    (mv, rms), _ = _start_on_a_wrong_first_estimate(tmp_path, 0.1)
+    assert mv0 >= 2 * mvo and rms0 > 1.5 * rmso, (mv0, rms0, mvo, rmso)  # the failure
+    assert mv <= mvo + 3 and rms <= 1.1 * rmso, (mv, rms, mvo, rmso)
+
+
+@pytest.mark.parametrize("key,value", [("phasor_check", -0.1), ("phasor_check", 2.0),
+                                       ("phasor_check", "nan"), ("phasor_check", "inf"),
+                                       ("phasor_check", '"x"'), ("phasor_check_time", 0.0),
+                                       ("phasor_check_time", 100.0), ("phasor_check_time", "nan")])
+def test_the_phasor_check_keys_are_range_checked(tmp_path, key, value):
+    text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
+    with pytest.raises(ModelFileError, match=key):
+        parse_rig(text, MODEL)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    assert_one_line_error(run_cli("formulas", "--model", bad), key, code=2)
 
 
 def test_missing_pressure_falls_back_to_the_paper_law_and_recovers(rig, law, step):

@@ -85,6 +85,20 @@ class ControllerConfig:
                                          "target, moves away from it do not wait "
                                          "`estimate_settle` (the switch's free response is real "
                                          "and damping it is the law's purpose)")
+    phasor_check: float = param("", in_range(0.0, 1.0), default=0.1,
+                                doc="transient law, its own observer: the rate at which the "
+                                    "filter's excitation phasor w turns is a second reading of "
+                                    "the frequency, between the estimator's windows; where its "
+                                    "low-pass differs from the estimate by more than this "
+                                    "(relative) the estimate is contradicted and no move away "
+                                    "from the target is made (a brake on a wrong frequency "
+                                    "removes free energy that is not there), unless the "
+                                    "phasor's frequency is clearly on another configuration's "
+                                    "side (by target_hysteresis): then the target is in doubt "
+                                    "and brakes stay free; 0: off")
+    phasor_check_time: float = param("s", in_range(1e-3, 10.0), default=0.3,
+                                     doc="transient law: time constant of the low-pass of the "
+                                         "phasor's turn per sample (`phasor_check`)")
     stroke_guard: float = param("m", in_range(0.0, 1.0), default=0.015,
                                 doc="transient law: an LVDT reading farther than this from the "
                                     "start-up reading, off the safe pipe, moves to the safe pipe "

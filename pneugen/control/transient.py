@@ -225,6 +225,7 @@ class TransientDesign:
     x_limit: float  # plausible |LVDT deviation| (m)
     p_limit: float  # plausible |pressure deviation| (Pa)
     schedule: "LawSchedule | None" = None  # `[controller] line_model = "describing"`
+    phasor_alpha: float = 1.0  # low-pass coefficient per sample of the phasor check
 
 
 def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_ref: float,
@@ -350,7 +351,8 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
         recover=tm.observer_recover, settle=tm.estimate_settle,
         switch_brake=tm.switch_brake, guard=cfg.stroke_guard, guard_hold=tm.guard_hold,
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
-        x_limit=sens.lvdt_range, p_limit=sens.pressure_range)
+        x_limit=sens.lvdt_range, p_limit=sens.pressure_range,
+        phasor_alpha=min(1.0, dt / cfg.phasor_check_time))
 
 
 # ------------------------------------------------------------------------------- state layout
@@ -372,7 +374,7 @@ class StateLayout:
                "steady": [f"z{i}" for i in range(NZ)] + ["obs_age"],
                "shared": ["w0", "w1"]}[self.observer]
         return obs + ["dpa"] * self.describing + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                      "healthy_for", "f_last", "quiet", "guard", "away"]
+                      "healthy_for", "f_last", "quiet", "guard", "away", "slip"]
 
     @property
     def size(self) -> int:
@@ -613,7 +615,7 @@ class TransientLaw:
         safe = float(self.paper.safe)
         st += self.paper.initial_state()
         st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover), 0.0, 1e9, 1e9,
-               0.0]
+               0.0, 0.0]
         return st
 
     # ------------------------------------------------------------------------------- the step
@@ -659,7 +661,9 @@ class TransientLaw:
             J_noise = _sel(target, noise)
         want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
                                   J_noise)
-        want, f_last, quiet = self._after_step(g, f_hat, want, target)
+        cf = self.paper._split([mod2[i] for i in range(mod2.numel())])
+        slip, contradicted = self._phasor(g, z, zu, omega, target, cf)
+        want, f_last, quiet = self._after_step(g, f_hat, want, target, contradicted)
         want, guard, held = self._guard(g, want, x_meas, ref, ready)
         command, track, acting, away = self._gate(g, want, target, valid, ready, healthy,
                                                   applied, held)
@@ -676,7 +680,7 @@ class TransientLaw:
                                         self.d.schedule.alpha))
             self.m = self.d
         state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for, f_last, quiet,
-                                guard, away)
+                                guard, away, slip)
         return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
     def _keep(self, lvdt_check):
@@ -701,7 +705,7 @@ class TransientLaw:
         (z, None, ...); sharing the base-motion observer: (None, None, the scalars and the tone
         filter's w0, w1)."""
         names = ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                 "healthy_for", "f_last", "quiet", "guard", "away"]
+                 "healthy_for", "f_last", "quiet", "guard", "away", "slip"]
         if self.shared:
             return None, None, {name: X[self.layout.index(name)] for name in names + ["w0", "w1"]}
         g = {name: X[self.layout.index(name)] for name in names}
@@ -877,7 +881,33 @@ class TransientLaw:
                                        best, stay))
         return ca.if_else(healthy, want_t, target), J_stay
 
-    def _after_step(self, g, f_hat, want, target):
+    def _phasor(self, g, z, zu, omega, target, cf):
+        """(the low-passed turn of the phasor's update, the estimate contradicted): the law's
+        filter predicts w turned by omega dt (the estimated frequency) and its update turns it
+        by the angle the measurements ask for; that correction, low-passed
+        (`phasor_check_time`), is the estimate's error: the phasor turns at f_w = f_hat (1 -
+        slip / (omega dt)). Contradicted: |slip| > `phasor_check` omega dt, unless f_w is on
+        another configuration's side at both f_w (1 - m) and f_w (1 + m) (the paper's rule,
+        coefficients cf; m the target's `target_hysteresis`): the target stands but the forced
+        response is off, and a brake would remove free energy that is not there. With f_w
+        clearly on the other side the target itself is in doubt, and a brake towards the other
+        configuration is not held back. The angle is the cross product of the predicted and
+        the updated w over their mean square (its sine where both are as long). Off (0), or
+        sharing the base-motion observer: never contradicted."""
+        tol = self.cfg.phasor_check
+        if tol <= 0.0 or self.shared:
+            return g["slip"], False
+        a, b = z[4:6], zu[4:6]
+        e = (a[0] * b[1] - a[1] * b[0]) / ca.fmax(0.5 * (ca.sumsqr(a) + ca.sumsqr(b)), 1e-12)
+        slip = g["slip"] + self.d.phasor_alpha * (e - g["slip"])
+        rel = slip / (omega * self.d.dt)
+        f_w = ca.fmax(omega * (1.0 - rel), 0.0) / (2 * math.pi)
+        m = self.cfg.target_hysteresis
+        lo, hi = (self.paper._best(f_w * k, CasadiOps, cf) for k in (1.0 - m, 1.0 + m))
+        other = ca.logic_and(lo == hi, lo != target)
+        return slip, ca.logic_and(ca.fabs(rel) > tol, ca.logic_not(other))
+
+    def _after_step(self, g, f_hat, want, target, contradicted=False):
         """(want, the estimate kept for the next sample, samples since it last stepped): a move
         away from the target waits `estimate_settle` after a step of the estimate (a change
         larger than `estimate_step`, relative, from the previous sample's: a new window).
@@ -894,8 +924,8 @@ class TransientLaw:
         quiet = ca.if_else(jump, 0.0, ca.fmin(g["quiet"] + 1.0, 1e9))
         # within `switch_brake_time` of a change of the target the free response is the
         # switch's own, real: its brakes do not wait (Fig. 8's middle segment)
-        ok = ca.logic_or(ca.logic_or(want == target, quiet >= self.d.settle),
-                         g["paper_since"] < self.d.switch_brake)
+        free = ca.logic_or(quiet >= self.d.settle, g["paper_since"] < self.d.switch_brake)
+        ok = ca.logic_or(want == target, ca.logic_and(free, ca.logic_not(contradicted)))
         return ca.if_else(ok, want, g["cmd"]), f, quiet
 
     def _guard(self, g, want, x_meas, ref, ready):
