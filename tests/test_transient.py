@@ -523,7 +523,9 @@ def _brakes_after_steps(tmp_path, settle: float, seed: int):
     # switch_brake_time 0: the wait everywhere, also in the 2 s after the target's change
     # from the safe pipe at the start (the exception's own guard: Fig. 8's middle segment in
     # tests/test_laws.py)
-    cfg = dataclasses.replace(rig.file.controller, estimate_settle=settle, switch_brake_time=0.0)
+    # phasor_check 0: the wait alone (the phasor check holds most of these brakes back too)
+    cfg = dataclasses.replace(rig.file.controller, estimate_settle=settle, switch_brake_time=0.0,
+                              phasor_check=0.0)
     rig = dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg))
     path = tmp_path / f"tone_{seed}.toml"
     path.write_text(TONE.format(name="tone_5p4", seed=seed, duration=15.0,
