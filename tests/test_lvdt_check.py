@@ -169,10 +169,13 @@ def test_wild_lvdt_windows_do_not_carry_the_low_pass_across_f_tr_and_a_true_chan
     assert _run(chk, 1000, [0.0], f_x=2.3, C=C)[1] > 5.0
 
 
-def _fig10b(check: bool, zeta: float = 0.0, seed: int | None = None, tmp=None, **keys):
+def _fig10b(check: bool, zeta: float = 0.0, seed: int | None = None, tmp=None,
+            controller: dict | None = None, **keys):
     rig = load_rig(MODEL)
     est = dataclasses.replace(rig.estimator, lvdt_check=check, **keys)
-    rig = dataclasses.replace(rig, file=dataclasses.replace(rig.file, estimator=est))
+    ctl = dataclasses.replace(rig.file.controller, **(controller or {}))
+    rig = dataclasses.replace(rig, file=dataclasses.replace(rig.file, estimator=est,
+                                                            controller=ctl))
     path = ROOT / "models" / "scenarios" / "fig10b.toml"
     if seed is not None:  # the bench's scenario on another noise seed
         text = path.read_text()
@@ -200,7 +203,10 @@ def test_fig10b_on_noise_seed_7_keeps_the_narrow_pipe_with_the_clipped_low_pass(
     low-pass of the LVDT's estimate across f_tr, and the law followed y_hat to the wide pipe
     at its resonance; clipped (`lvdt_check_clip`), the check holds the narrow pipe."""
     rms, narrow, moves = _fig10b(True, seed=7, tmp=tmp_path)
-    rms0, _, moves0 = _fig10b(True, seed=7, tmp=tmp_path, lvdt_check_clip=10.0)
+    # the plain low-pass's failure as it was (phasor_check 0: with the phasor check the law
+    # does not brake the wide pipe there either, 1.66 mm rms with 7 moves)
+    rms0, _, moves0 = _fig10b(True, seed=7, tmp=tmp_path, lvdt_check_clip=10.0,
+                              controller={"phasor_check": 0.0})
     assert rms0 > 2.0 * narrow and moves0 > 20, (rms0, narrow, moves0)  # the failure
     assert rms <= 1.0 * narrow * (1 + 1e-9) and moves == 0, (rms, narrow, moves)
 

@@ -92,10 +92,7 @@ class ControllerConfig:
                                     "low-pass differs from the estimate by more than this "
                                     "(relative) the estimate is contradicted and no move away "
                                     "from the target is made (a brake on a wrong frequency "
-                                    "removes free energy that is not there), unless the "
-                                    "phasor's frequency is clearly on another configuration's "
-                                    "side (by target_hysteresis): then the target is in doubt "
-                                    "and brakes stay free; 0: off")
+                                    "removes free energy that is not there); 0: off")
     phasor_check_time: float = param("s", in_range(1e-3, 10.0), default=0.3,
                                      doc="transient law: time constant of the low-pass of the "
                                          "phasor's turn per sample (`phasor_check`)")

@@ -661,8 +661,7 @@ class TransientLaw:
             J_noise = _sel(target, noise)
         want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
                                   J_noise)
-        cf = self.paper._split([mod2[i] for i in range(mod2.numel())])
-        slip, contradicted = self._phasor(g, z, zu, omega, target, cf)
+        slip, contradicted = self._phasor(g, z, zu, omega)
         want, f_last, quiet = self._after_step(g, f_hat, want, target, contradicted)
         want, guard, held = self._guard(g, want, x_meas, ref, ready)
         command, track, acting, away = self._gate(g, want, target, valid, ready, healthy,
@@ -881,31 +880,24 @@ class TransientLaw:
                                        best, stay))
         return ca.if_else(healthy, want_t, target), J_stay
 
-    def _phasor(self, g, z, zu, omega, target, cf):
+    def _phasor(self, g, z, zu, omega):
         """(the low-passed turn of the phasor's update, the estimate contradicted): the law's
         filter predicts w turned by omega dt (the estimated frequency) and its update turns it
         by the angle the measurements ask for; that correction, low-passed
         (`phasor_check_time`), is the estimate's error: the phasor turns at f_w = f_hat (1 -
-        slip / (omega dt)). Contradicted: |slip| > `phasor_check` omega dt, unless f_w is on
-        another configuration's side at both f_w (1 - m) and f_w (1 + m) (the paper's rule,
-        coefficients cf; m the target's `target_hysteresis`): the target stands but the forced
-        response is off, and a brake would remove free energy that is not there. With f_w
-        clearly on the other side the target itself is in doubt, and a brake towards the other
-        configuration is not held back. The angle is the cross product of the predicted and
-        the updated w over their mean square (its sine where both are as long). Off (0), or
-        sharing the base-motion observer: never contradicted."""
+        slip / (omega dt)). Contradicted: |slip| > `phasor_check` omega dt; a brake on it would
+        remove free energy that is not there. The angle is the cross product of the predicted
+        and the updated w over their mean square (its sine where both are as long). Off (0),
+        or sharing the base-motion observer: never contradicted. (An exception where f_w is
+        clearly on another configuration's side was measured: no better on the random
+        scenarios, 140 instructions and 520 B more: docs/laws.md, "The phasor check".)"""
         tol = self.cfg.phasor_check
         if tol <= 0.0 or self.shared:
             return g["slip"], False
         a, b = z[4:6], zu[4:6]
         e = (a[0] * b[1] - a[1] * b[0]) / ca.fmax(0.5 * (ca.sumsqr(a) + ca.sumsqr(b)), 1e-12)
         slip = g["slip"] + self.d.phasor_alpha * (e - g["slip"])
-        rel = slip / (omega * self.d.dt)
-        f_w = ca.fmax(omega * (1.0 - rel), 0.0) / (2 * math.pi)
-        m = self.cfg.target_hysteresis
-        lo, hi = (self.paper._best(f_w * k, CasadiOps, cf) for k in (1.0 - m, 1.0 + m))
-        other = ca.logic_and(lo == hi, lo != target)
-        return slip, ca.logic_and(ca.fabs(rel) > tol, ca.logic_not(other))
+        return slip, ca.fabs(slip) > tol * omega * self.d.dt
 
     def _after_step(self, g, f_hat, want, target, contradicted=False):
         """(want, the estimate kept for the next sample, samples since it last stepped): a move
