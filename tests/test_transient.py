@@ -207,7 +207,9 @@ def test_no_brake_storm_on_a_first_estimate_the_phasor_contradicts(tmp_path):
 @pytest.mark.parametrize("key,value", [("phasor_check", -0.1), ("phasor_check", 2.0),
                                        ("phasor_check", "nan"), ("phasor_check", "inf"),
                                        ("phasor_check", '"x"'), ("phasor_check_time", 0.0),
-                                       ("phasor_check_time", 100.0), ("phasor_check_time", "nan")])
+                                       ("phasor_check_time", 100.0), ("phasor_check_time", "nan"),
+                                       ("phasor_check_stroke", -0.001),
+                                       ("phasor_check_stroke", 2.0)])
 def test_the_phasor_check_keys_are_range_checked(tmp_path, key, value):
     text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
     with pytest.raises(ModelFileError, match=key):

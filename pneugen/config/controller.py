@@ -96,6 +96,12 @@ class ControllerConfig:
     phasor_check_time: float = param("s", in_range(1e-3, 10.0), default=0.3,
                                      doc="transient law: time constant of the low-pass of the "
                                          "phasor's turn per sample (`phasor_check`)")
+    phasor_check_stroke: float = param("m", in_range(0.0, 1.0), default=0.005,
+                                       doc="transient law: the phasor check applies while the "
+                                           "target's forced stroke (its |X/Y| times the "
+                                           "phasor's amplitude) is below this: at a larger "
+                                           "stroke the linearisation's error turns the phasor "
+                                           "as a frequency error would")
     stroke_guard: float = param("m", in_range(0.0, 1.0), default=0.015,
                                 doc="transient law: an LVDT reading farther than this from the "
                                     "start-up reading, off the safe pipe, moves to the safe pipe "

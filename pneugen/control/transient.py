@@ -661,7 +661,7 @@ class TransientLaw:
             J_noise = _sel(target, noise)
         want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
                                   J_noise)
-        slip, contradicted = self._phasor(g, z, zu, omega)
+        slip, contradicted = self._phasor(g, z, zu, omega, target, Pis)
         want, f_last, quiet = self._after_step(g, f_hat, want, target, contradicted)
         want, guard, held = self._guard(g, want, x_meas, ref, ready)
         command, track, acting, away = self._gate(g, want, target, valid, ready, healthy,
@@ -880,15 +880,17 @@ class TransientLaw:
                                        best, stay))
         return ca.if_else(healthy, want_t, target), J_stay
 
-    def _phasor(self, g, z, zu, omega):
+    def _phasor(self, g, z, zu, omega, target, Pis):
         """(the low-passed turn of the phasor's update, the estimate contradicted): the law's
         filter predicts w turned by omega dt (the estimated frequency) and its update turns it
         by the angle the measurements ask for; that correction, low-passed
         (`phasor_check_time`), is the estimate's error: the phasor turns at f_w = f_hat (1 -
         slip / (omega dt)). Contradicted: |slip| > `phasor_check` omega dt; a brake on it would
-        remove free energy that is not there. The angle is the cross product of the predicted
-        and the updated w over their mean square (its sine where both are as long). Off (0),
-        or sharing the base-motion observer: never contradicted. (An exception where f_w is
+        remove free energy that is not there; only while the target's forced stroke |X_t| |w|
+        is below `phasor_check_stroke` (beyond it the linearisation's error turns the phasor:
+        the physical plant's pw_near, docs/laws.md). The angle is the cross product of the
+        predicted and the updated w over their mean square (its sine where both are as long).
+        Off (0), or sharing the base-motion observer: never contradicted. (An exception where f_w is
         clearly on another configuration's side was measured: no better on the random
         scenarios, 140 instructions and 520 B more: docs/laws.md, "The phasor check".)"""
         tol = self.cfg.phasor_check
@@ -897,7 +899,14 @@ class TransientLaw:
         a, b = z[4:6], zu[4:6]
         e = (a[0] * b[1] - a[1] * b[0]) / ca.fmax(0.5 * (ca.sumsqr(a) + ca.sumsqr(b)), 1e-12)
         slip = g["slip"] + self.d.phasor_alpha * (e - g["slip"])
-        return slip, ca.fabs(slip) > tol * omega * self.d.dt
+        # the target's forced stroke |X_t| |w| (mm): beyond `phasor_check_stroke` the
+        # linearisation's error turns the phasor as a frequency error would
+        n = self.d.n_pipes
+        x_re = _sel(target, [Pi[0, 0] for Pi in Pis[:n]])
+        x_im = _sel(target, [Pi[0, 1] for Pi in Pis[:n]])
+        small = (x_re * x_re + x_im * x_im) * ca.sumsqr(b) < (self.cfg.phasor_check_stroke
+                                                              / SCALE[0]) ** 2
+        return slip, ca.logic_and(ca.fabs(slip) > tol * omega * self.d.dt, small)
 
     def _after_step(self, g, f_hat, want, target, contradicted=False):
         """(want, the estimate kept for the next sample, samples since it last stepped): a move
