@@ -4,6 +4,7 @@ its observer, its fallbacks, its limits, and the rig loop."""
 import dataclasses
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -211,6 +212,97 @@ def test_no_brake_storm_on_a_first_estimate_the_phasor_contradicts(tmp_path):
                                        ("phasor_check_stroke", -0.001),
                                        ("phasor_check_stroke", 2.0)])
 def test_the_phasor_check_keys_are_range_checked(tmp_path, key, value):
+    text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
+    with pytest.raises(ModelFileError, match=key):
+        parse_rig(text, MODEL)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    assert_one_line_error(run_cli("formulas", "--model", bad), key, code=2)
+
+
+def _with_controller(rig, **kw):
+    cfg = dataclasses.replace(rig.file.controller, **kw)
+    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg))
+
+
+def _road(tmp_path, seed: int, level: float):
+    """(adaptive moves, adaptive rms, the safe pipe's rms) on the board's road (road_rig.toml,
+    ISO 8608 class A at 1 m/s) with another seed, broadband_level = level."""
+    rig = _with_controller(load_rig(MODEL), broadband_level=level)
+    text = (ROOT / "models" / "scenarios" / "road_rig.toml").read_text()
+    path = tmp_path / f"road_{seed}.toml"
+    path.write_text(text.replace("seed = 5", f"seed = {seed}"))
+    sc = load_scenario(path)
+    safe = rig.pipes[TransientLaw(rig).paper.safe].name
+    run = run_scenario(rig, sc, ("adaptive:transient", f"passive:{safe}"),
+                       controller_rig=startup_rig(rig), progress=False, design_rig=rig)
+    late = run.results["adaptive:transient"].t >= sc.file.loop.settle_time
+    rms = {m: float(np.sqrt(np.mean(r.x[late] ** 2))) for m, r in run.results.items()}
+    return (len(run.results["adaptive:transient"].switch_times()), rms["adaptive:transient"],
+            rms[f"passive:{safe}"])
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_on_a_random_road_the_law_holds_the_safe_pipe(tmp_path, seed):
+    """No tone: the estimate jumps over 1-9 Hz and is valid on about half the samples, the
+    law's filter (a tone model) passes its innovation test on about half. Without the fallback
+    (broadband_level = 0: the failure) the law moves several times a second, half the time on
+    the barely damped wide pipe, 1.2 x the narrow pipe's rms; with it (the default) both shares
+    fall below 0.6 within a few seconds and the law holds the narrow pipe."""
+    mv0, rms0, safe0 = _road(tmp_path, seed, 0.0)
+    assert mv0 > 60 and rms0 > 1.15 * safe0, (mv0, rms0, safe0)  # the failure
+    mv, rms, safe = _road(tmp_path, seed, 0.6)
+    assert mv <= 20 and rms < 1.03 * safe, (mv, rms, safe)
+
+
+@pytest.mark.parametrize("name", ["fig10b", "pw_near", "pw_far"])
+def test_the_broadband_fallback_never_fires_on_a_tone(name):
+    """fig10b's estimate is valid on half its samples (a response at the LVDT's noise) and the
+    law's filter passes on all of them; pw_near and pw_far change frequency twice (the filter
+    fails for a while, the estimate is re-armed): at least one share stays above 0.6, and the
+    closed loop is the one without the fallback, sample by sample."""
+    rig = load_rig(MODEL)
+    sc = load_scenario(ROOT / "models" / "scenarios" / f"{name}.toml")
+    xs = []
+    for level in (0.0, 0.6):
+        r2 = _with_controller(rig, broadband_level=level)
+        run = run_scenario(r2, sc, ("adaptive:transient",), controller_rig=startup_rig(r2),
+                           progress=False, design_rig=r2)
+        xs.append(run.results["adaptive:transient"].x)
+    assert np.array_equal(xs[0], xs[1])
+
+
+def test_the_broadband_flag_follows_the_larger_share_with_hysteresis(rig):
+    """The rule on the law's own state (`TransientLaw._broadband`): below broadband_level the
+    target is the safe pipe, and only above broadband_release again."""
+    law = TransientLaw(rig, dataclasses.replace(rig.file.controller, broadband_time=0.01),
+                       1000.0)
+    g = {"tone": ca.SX.sym("t"), "tone_valid": ca.SX.sym("v"), "broadband": ca.SX.sym("b")}
+    h, v, tgt = ca.SX.sym("h"), ca.SX.sym("valid"), ca.SX.sym("tgt")
+    (tn, tv), b, t2 = law._broadband(g, h > 0.5, v, tgt)
+    f = ca.Function("bb", [g["tone"], g["tone_valid"], g["broadband"], h, v, tgt], [tn, tv, b, t2])
+    safe = float(law.paper.safe)
+    other = 1.0 - safe
+    # a = dt / time = 0.1: both shares move a tenth of the way to the sample's flags
+    out = [float(o) for o in f(0.62, 0.5, 0.0, 0.0, 0.0, other)]
+    assert out[0] == pytest.approx(0.558) and out[1] == pytest.approx(0.45)
+    assert out[2] == 1.0 and out[3] == safe  # below 0.6: broadband, the safe pipe
+    out = [float(o) for o in f(0.7, 0.2, 1.0, 1.0, 0.0, other)]
+    assert out[2] == 1.0 and out[3] == safe  # 0.73: still broadband (release 0.8)
+    out = [float(o) for o in f(0.79, 0.2, 1.0, 1.0, 0.0, other)]
+    assert out[2] == 0.0 and out[3] == other  # 0.811: a tone again, the paper's target
+    out = [float(o) for o in f(0.2, 0.7, 0.0, 0.0, 1.0, other)]
+    assert out[2] == 0.0  # the valid share alone (0.73) keeps it a tone
+    off = TransientLaw(rig, dataclasses.replace(rig.file.controller, broadband_level=0.0), 1000.0)
+    (tn, tv), b, t2 = off._broadband(g, h > 0.5, v, tgt)
+    assert str(b) == "b" and str(t2) == "tgt"
+
+
+@pytest.mark.parametrize("key,value", [("broadband_level", -0.1), ("broadband_level", 1.5),
+                                       ("broadband_level", "nan"), ("broadband_release", "inf"),
+                                       ("broadband_release", '"x"'), ("broadband_time", 0.0),
+                                       ("broadband_time", 1000.0), ("broadband_time", "nan")])
+def test_the_broadband_keys_are_range_checked(tmp_path, key, value):
     text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
     with pytest.raises(ModelFileError, match=key):
         parse_rig(text, MODEL)

@@ -41,7 +41,10 @@ Pieces, all from the derived linearisation (`model.derivation`, `numeric.linear_
   above `observer_nis_limit`, or on an implausible sensor sample, the observer is declared
   diverged: its covariance is reset (steady gains: its innovation test pauses for
   STEADY_GRACE) and the valves follow the paper's law until it has been
-  healthy for `observer_recover_time`.
+  healthy for `observer_recover_time`;
+- no tone (a random road): while neither the health nor the estimate's validity holds on most
+  samples (their shares low-passed, `broadband_level`), the target is the safe pipe and the law
+  makes no move of its own (`_broadband`).
 
 The step is a CasADi SX function (the reference in double, `pneugen generate` emits it as float
 C); `TransientDesign` holds every number it is built from.
@@ -226,6 +229,7 @@ class TransientDesign:
     p_limit: float  # plausible |pressure deviation| (Pa)
     schedule: "LawSchedule | None" = None  # `[controller] line_model = "describing"`
     phasor_alpha: float = 1.0  # low-pass coefficient per sample of the phasor check
+    broadband_alpha: float = 1.0  # low-pass coefficient per sample of the tone share
 
 
 def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_ref: float,
@@ -352,11 +356,17 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
         switch_brake=tm.switch_brake, guard=cfg.stroke_guard, guard_hold=tm.guard_hold,
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
         x_limit=sens.lvdt_range, p_limit=sens.pressure_range,
-        phasor_alpha=min(1.0, dt / cfg.phasor_check_time))
+        phasor_alpha=min(1.0, dt / cfg.phasor_check_time),
+        broadband_alpha=min(1.0, dt / cfg.broadband_time))
 
 
 # ------------------------------------------------------------------------------- state layout
 OBSERVERS = ("propagated", "steady", "shared")
+
+
+# the law's named scalars, after its observer's state (and dpa)
+SCALARS = ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for",
+           "f_last", "quiet", "guard", "away", "slip", "tone", "tone_valid", "broadband")
 
 
 @dataclass(frozen=True)
@@ -373,8 +383,7 @@ class StateLayout:
         obs = {"propagated": [f"z{i}" for i in range(NZ)] + [f"P{i}{j}" for i, j in _tri_index()],
                "steady": [f"z{i}" for i in range(NZ)] + ["obs_age"],
                "shared": ["w0", "w1"]}[self.observer]
-        return obs + ["dpa"] * self.describing + ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                      "healthy_for", "f_last", "quiet", "guard", "away", "slip"]
+        return obs + ["dpa"] * self.describing + list(SCALARS)
 
     @property
     def size(self) -> int:
@@ -615,7 +624,7 @@ class TransientLaw:
         safe = float(self.paper.safe)
         st += self.paper.initial_state()
         st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover), 0.0, 1e9, 1e9,
-               0.0, 0.0]
+               0.0, 0.0, 1.0, 1.0, 0.0]
         return st
 
     # ------------------------------------------------------------------------------- the step
@@ -655,6 +664,7 @@ class TransientLaw:
         pst, target = self.paper.step([g["paper_pipe"], g["paper_since"]], f_hat, valid,
                                       CasadiOps, [mod2[i] for i in range(mod2.numel())],
                                       self._keep(lvdt_check))
+        tone, broadband, target = self._broadband(g, healthy, valid, target)
         if self.shared:  # the observer's steady error: a constant per (target, configuration)
             J_noise = _sel(target, [_sel(shared.last, list(row)) for row in self.noise_table])
         elif self.observer == "steady":
@@ -663,6 +673,7 @@ class TransientLaw:
                                   J_noise)
         slip, contradicted = self._phasor(g, z, zu, omega, target, Pis)
         want, f_last, quiet = self._after_step(g, f_hat, want, target, contradicted)
+        want = ca.if_else(broadband, target, want)
         want, guard, held = self._guard(g, want, x_meas, ref, ready)
         command, track, acting, away = self._gate(g, want, target, valid, ready, healthy,
                                                   applied, held)
@@ -679,8 +690,31 @@ class TransientLaw:
                                         self.d.schedule.alpha))
             self.m = self.d
         state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for, f_last, quiet,
-                                guard, away, slip)
+                                guard, away, slip, *tone, broadband)
         return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
+
+    def _broadband(self, g, healthy, valid, target):
+        """([the two shares next], broadband next, the target): the shares of samples on which
+        the law's filter passes its innovation test and on which the estimate is valid, each
+        low-passed over `broadband_time`. The filter's excitation model is a tone at the
+        estimated frequency and the estimator's a tone in every window: on a random road both
+        fail on about half the samples, on a tone at most one of them for long (the filter
+        at a large stroke of the physical plant, where the linearisation errs; the estimate
+        at a response small against the LVDT's noise, Fig. 10(b)). While the larger share is
+        below `broadband_level` (until it is back above `broadband_release`) the excitation is
+        broadband: the target is the safe pipe and the law makes no move of its own (its
+        frequency rule and its brakes rest on a tone). 0: off."""
+        lo = self.cfg.broadband_level
+        if lo <= 0.0:
+            return [g["tone"], g["tone_valid"]], g["broadband"], target
+        hi = max(self.cfg.broadband_release, lo)
+        a = self.d.broadband_alpha
+        tone = g["tone"] + a * (ca.if_else(healthy, 1.0, 0.0) - g["tone"])
+        tone_v = g["tone_valid"] + a * (ca.if_else(valid > 0.5, 1.0, 0.0) - g["tone_valid"])
+        share = ca.fmax(tone, tone_v)
+        broad = ca.if_else(g["broadband"] > 0.5, share < hi, share < lo)
+        return [tone, tone_v], ca.if_else(broad, 1.0, 0.0), ca.if_else(
+            broad, float(self.paper.safe), target)
 
     def _keep(self, lvdt_check):
         """The target's hold of the LVDT cross-check: keep(current, coefficients) true where ok
@@ -703,8 +737,7 @@ class TransientLaw:
         """(observer state z, its covariance P, the named scalars) of the law's state; steady:
         (z, None, ...); sharing the base-motion observer: (None, None, the scalars and the tone
         filter's w0, w1)."""
-        names = ["paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis",
-                 "healthy_for", "f_last", "quiet", "guard", "away", "slip"]
+        names = list(SCALARS)
         if self.shared:
             return None, None, {name: X[self.layout.index(name)] for name in names + ["w0", "w1"]}
         g = {name: X[self.layout.index(name)] for name in names}
