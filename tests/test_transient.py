@@ -210,8 +210,12 @@ def test_no_brake_storm_on_a_first_estimate_the_phasor_contradicts(tmp_path):
                                        ("phasor_check", '"x"'), ("phasor_check_time", 0.0),
                                        ("phasor_check_time", 100.0), ("phasor_check_time", "nan"),
                                        ("phasor_check_stroke", -0.001),
-                                       ("phasor_check_stroke", 2.0)])
-def test_the_phasor_check_keys_are_range_checked(tmp_path, key, value):
+                                       ("phasor_check_stroke", 2.0),
+                                       ("broadband_level", -0.1), ("broadband_level", 1.5),
+                                       ("broadband_level", "nan"), ("broadband_release", "inf"),
+                                       ("broadband_release", '"x"'), ("broadband_time", 0.0),
+                                       ("broadband_time", 1000.0), ("broadband_time", "nan")])
+def test_the_phasor_check_and_broadband_keys_are_range_checked(tmp_path, key, value):
     text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
     with pytest.raises(ModelFileError, match=key):
         parse_rig(text, MODEL)
@@ -296,19 +300,6 @@ def test_the_broadband_flag_follows_the_larger_share_with_hysteresis(rig):
     off = TransientLaw(rig, dataclasses.replace(rig.file.controller, broadband_level=0.0), 1000.0)
     (tn, tv), b, t2 = off._broadband(g, h > 0.5, v, tgt)
     assert str(b) == "b" and str(t2) == "tgt"
-
-
-@pytest.mark.parametrize("key,value", [("broadband_level", -0.1), ("broadband_level", 1.5),
-                                       ("broadband_level", "nan"), ("broadband_release", "inf"),
-                                       ("broadband_release", '"x"'), ("broadband_time", 0.0),
-                                       ("broadband_time", 1000.0), ("broadband_time", "nan")])
-def test_the_broadband_keys_are_range_checked(tmp_path, key, value):
-    text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
-    with pytest.raises(ModelFileError, match=key):
-        parse_rig(text, MODEL)
-    bad = tmp_path / "bad.toml"
-    bad.write_text(text)
-    assert_one_line_error(run_cli("formulas", "--model", bad), key, code=2)
 
 
 def test_missing_pressure_falls_back_to_the_paper_law_and_recovers(rig, law, step):
