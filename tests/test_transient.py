@@ -172,14 +172,17 @@ def test_the_phasor_turn_reads_the_frequency_the_estimate_misses(rig, law, step,
     assert np.all(np.abs(rel - (2.0 / f_hat - 1.0)) < tol), (rel.min(), rel.max())
 
 
+def _with_controller(rig, **kw):
+    cfg = dataclasses.replace(rig.file.controller, **kw)
+    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg))
+
+
 def _start_on_a_wrong_first_estimate(tmp_path, check: float):
     """(adaptive, oracle) on a 6.4 Hz tone of 1.13 mm from rest, 5 % damping, the board's
     configuration (a random board scenario's first segment, `scripts/board_sweep.py` seed 101:
     the first window reads 7.72 Hz and is held 1.2 s while moves keep windows from ending)."""
     rig = load_rig(MODEL)
-    cfg = dataclasses.replace(rig.file.controller, phasor_check=check)
-    rig = with_damping(dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg)),
-                       damping_for_ratio(rig, 0.05))
+    rig = with_damping(_with_controller(rig, phasor_check=check), damping_for_ratio(rig, 0.05))
     path = tmp_path / "tone_6p4.toml"
     path.write_text(TONE.format(name="tone_6p4", seed=456, duration=5.0, amplitude=1.127e-3,
                                 frequency=6.399))
@@ -222,11 +225,6 @@ def test_the_phasor_check_and_broadband_keys_are_range_checked(tmp_path, key, va
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
     assert_one_line_error(run_cli("formulas", "--model", bad), key, code=2)
-
-
-def _with_controller(rig, **kw):
-    cfg = dataclasses.replace(rig.file.controller, **kw)
-    return dataclasses.replace(rig, file=dataclasses.replace(rig.file, controller=cfg))
 
 
 def _road(tmp_path, seed: int, level: float):

@@ -104,18 +104,20 @@ class ControllerConfig:
                                            "as a frequency error would")
     broadband_level: float = param("", in_range(0.0, 1.0), default=0.6,
                                    doc="transient law: the excitation is no tone (a random road) "
-                                       "while the share of samples on which the law's filter, "
-                                       "whose model is a tone at the estimated frequency, "
-                                       "passes its innovation test (low-passed over "
-                                       "`broadband_time`) is below this; the law then holds the "
-                                       "safe pipe (the frequency rule and the brakes rest on a "
-                                       "tone); 0: off")
+                                       "while the larger of two shares is below this: the "
+                                       "samples on which the law's filter (a tone model) passes "
+                                       "its innovation test, and those on which the estimate is "
+                                       "valid, each low-passed over `broadband_time`; the law "
+                                       "then holds the safe pipe and makes no move of its own "
+                                       "(its frequency rule and its brakes rest on a tone); "
+                                       "0: off")
     broadband_release: float = param("", in_range(0.0, 1.0), default=0.8,
                                      doc="transient law: the excitation is a tone again once "
-                                         "that share is above this (at least broadband_level)")
+                                         "the larger share is above this (at least "
+                                         "broadband_level)")
     broadband_time: float = param("s", in_range(0.01, 100.0), default=2.0,
-                                  doc="transient law: time constant of the low-pass of the "
-                                      "filter's health (`broadband_level`)")
+                                  doc="transient law: time constant of the low-passes of the "
+                                      "two shares (`broadband_level`)")
     stroke_guard: float = param("m", in_range(0.0, 1.0), default=0.015,
                                 doc="transient law: an LVDT reading farther than this from the "
                                     "start-up reading, off the safe pipe, moves to the safe pipe "
