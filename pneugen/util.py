@@ -15,15 +15,30 @@ import numpy as np
 from .errors import PneugenError
 
 
+def _file_mode(path: Path) -> int:
+    """The permission bits a written file gets: those of the file it replaces, else what
+    open() would give a new one (0666 less the umask). mkstemp's own 0600 would leave a
+    report, a CSV or a model file unreadable to the rest of the lab's group."""
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except OSError:
+        mask = os.umask(0o022)  # read the umask (there is no call that only reads it)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
 def atomic_write(path: Path, write: Callable, text: bool = False) -> Path:
-    """Write a file through a temporary sibling and rename it: a crash never leaves half a file."""
+    """Write a file through a temporary sibling and rename it: a crash never leaves half a file;
+    the file keeps the mode of the one it replaces (`_file_mode`)."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise PneugenError(f"cannot create output folder {path.parent}: {e.strerror}") from None
+    mode = _file_mode(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        os.fchmod(fd, mode)
         with os.fdopen(fd, "w" if text else "wb", **({"newline": ""} if text else {})) as fh:
             write(fh)
         os.replace(tmp, path)
