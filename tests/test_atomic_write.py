@@ -37,3 +37,18 @@ def test_a_replaced_file_keeps_its_mode(tmp_path, umask):
     assert stat.S_IMODE(p.stat().st_mode) == 0o640
     assert '"a": 1' in p.read_text()
     assert [q.name for q in tmp_path.iterdir()] == ["rig.json"]  # no temporary left behind
+
+
+def test_an_output_under_a_file_is_refused_before_the_work(tmp_path):
+    """`check_output`: a path whose folder is a file or a device can never be written; the
+    command refuses it in one line before it computes anything."""
+    from pneugen.errors import PneugenError
+    from pneugen.util import check_output
+
+    f = tmp_path / "report.md"
+    f.write_text("mine")
+    for bad in (f / "rows.json", "/dev/null/rows.json"):
+        with pytest.raises(PneugenError, match="is not a folder"):
+            check_output(bad, "--json")
+    assert check_output(tmp_path / "new" / "rows.json", "--json")  # a folder to be made is fine
+    assert f.read_text() == "mine"

@@ -15,6 +15,9 @@ upper bound on the lowest peak of any law that switches through this sequence, n
     python -m pneugen.bench.crossing [--scenario FILE ...] [--damping-ratio Z ...]
         [--margins=-0.01,-0.005,0,0.005] [--json OUT.json]
 
+(the defaults: the four chirps of `pneugen bench laws` at 0 and 5 %, these margins; ~25 min, a
+row at a time, 1.5-6.5 min each)
+
 Formulation (`optimise`): single shooting over the moves' intervals d_i (the sum fixed, each
 at least `min_interval` and at most SLACK longer than the oracle's), each interval in n_i
 trapezoidal steps (A-stable: the wide configuration's pressures equalise at ~6e3 1/s) with the
@@ -34,7 +37,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import ModelFileError
+from ..errors import ModelFileError, PneugenError
 from ..model import numeric as N
 from ..model.rigfile import Rig, load_rig
 from ..sim.excitation import build_excitation
@@ -43,7 +46,7 @@ from ..sim.run import damping_for_ratio, run_scenario, with_damping
 from ..sim.scenario import load_scenario
 from ..control.laws import law_of
 from ..toolchain import SCENARIOS as SCENARIO_DIR
-from ..util import write_json
+from ..util import check_output, write_json
 
 SCALE = np.array([1e-3, 1e-2, 1e3, 1e3])  # x (mm), v, p_s, p_r (kPa): IPOPT's state units
 STEP = 2e-3        # s: the longest trapezoidal step
@@ -51,7 +54,7 @@ SLACK = 0.3        # s: how much longer than the oracle's an interval may become
 MIN_HOLD = 0.01    # s: the shortest configuration held (`min_interval`)
 PRE, POST = 4.0, 6.0  # s of the window before the first and after the last crossing move
 NEAR = 0.15        # the crossing: the oracle's moves within +-15 % of f_tr
-MARGINS = (-0.015, -0.01, -0.005, 0.0, 0.005, 0.01)
+MARGINS = (-0.01, -0.005, 0.0, 0.005)  # the bench's (docs/laws.md)
 CHIRPS = ("fig9", "chirp_down", "up_fast", "down_slow")
 
 
@@ -268,15 +271,17 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write the rows here")
     a = ap.parse_args(argv)
     try:
-        rig = load_rig(a.model) if a.model else load_rig()
         paths = a.scenario or [SCENARIO_DIR / f"{n}.toml" for n in CHIRPS]
+        if a.json:  # refused before the work, not after it
+            check_output(a.json, "--json", *paths, a.model)
+        rig = load_rig(a.model) if a.model else load_rig()
         out = []
         for p in paths:
             for z in a.damping_ratio:
                 r = bound(rig, p, z, a.margins)
                 out.append(r)
                 _print(r)
-    except ModelFileError as err:
+    except PneugenError as err:
         print(f"pneugen: error: {err}", file=sys.stderr)
         return 2
     if a.json:
