@@ -95,7 +95,7 @@ def check_output(path: str | Path, what: str, *inputs: str | Path | None) -> Pat
     if p.is_dir():
         raise PneugenError(f"{what} {p} is a directory: give a file name")
     if p.parent.exists() and not p.parent.is_dir():
-        raise PneugenError(f"{what} {p}: {p.parent} is not a folder")
+        raise PneugenError(f"{what} {p}: cannot create output folder {p.parent}: not a folder")
     for i in inputs:
         if i is not None and same_file(p, i):
             raise PneugenError(f"{what} {p} is the input file {i}: it would be overwritten")

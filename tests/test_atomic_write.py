@@ -48,7 +48,7 @@ def test_an_output_under_a_file_is_refused_before_the_work(tmp_path):
     f = tmp_path / "report.md"
     f.write_text("mine")
     for bad in (f / "rows.json", "/dev/null/rows.json"):
-        with pytest.raises(PneugenError, match="is not a folder"):
+        with pytest.raises(PneugenError, match="not a folder"):
             check_output(bad, "--json")
     assert check_output(tmp_path / "new" / "rows.json", "--json")  # a folder to be made is fine
     assert f.read_text() == "mine"

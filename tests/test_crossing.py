@@ -44,7 +44,7 @@ def test_re_timing_the_oracles_moves_lowers_the_peak_and_the_model_is_the_plant(
     (["--scenario", str(SCENARIOS / "fig8.toml")], "for chirps"),
     (["--model", "models/nieto2011_physical.toml"], "laminar line law"),
     (["--scenario", "/nonexistent/chirp.toml"], "not found"),
-    (["--json", "/dev/null/rows.json"], "is not a folder"),
+    (["--json", "/dev/null/rows.json"], "not a folder"),
     (["--json", "."], "is a directory"),
 ])
 def test_the_crossing_bound_refuses_what_it_cannot_bound(argv, message, capsys):
