@@ -217,7 +217,8 @@ def test_no_brake_storm_on_a_first_estimate_the_phasor_contradicts(tmp_path):
                                        ("broadband_level", -0.1), ("broadband_level", 1.5),
                                        ("broadband_level", "nan"), ("broadband_release", "inf"),
                                        ("broadband_release", '"x"'), ("broadband_time", 0.0),
-                                       ("broadband_time", 1000.0), ("broadband_time", "nan")])
+                                       ("broadband_time", 1000.0), ("broadband_time", "nan"),
+                                       ("broadband_release", 0.5)])
 def test_the_phasor_check_and_broadband_keys_are_range_checked(tmp_path, key, value):
     text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
     with pytest.raises(ModelFileError, match=key):

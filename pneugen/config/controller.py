@@ -114,7 +114,7 @@ class ControllerConfig:
     broadband_release: float = param("", in_range(0.0, 1.0), default=0.8,
                                      doc="transient law: the excitation is a tone again once "
                                          "the larger share is above this (at least "
-                                         "broadband_level)")
+                                         "broadband_level: a lower value is refused)")
     broadband_time: float = param("s", in_range(0.01, 100.0), default=2.0,
                                   doc="transient law: time constant of the low-passes of the "
                                       "two shares (`broadband_level`)")
@@ -179,3 +179,10 @@ class ControllerConfig:
                                           "observer's y_hat carries the move's transient; the "
                                           "excitation does not change because the valves "
                                           "moved)")
+
+    def check(self) -> str | None:
+        """The rules that involve several keys."""
+        if self.broadband_level > 0.0 and self.broadband_release < self.broadband_level:
+            return (f"need broadband_release >= broadband_level (the fallback's hysteresis): "
+                    f"{self.broadband_release:g} < {self.broadband_level:g}")
+        return None

@@ -707,7 +707,7 @@ class TransientLaw:
         lo = self.cfg.broadband_level
         if lo <= 0.0:
             return [g["tone"], g["tone_valid"]], g["broadband"], target
-        hi = max(self.cfg.broadband_release, lo)
+        hi = self.cfg.broadband_release  # >= lo: `ControllerConfig.check`
         a = self.d.broadband_alpha
         tone = g["tone"] + a * (ca.if_else(healthy, 1.0, 0.0) - g["tone"])
         tone_v = g["tone_valid"] + a * (ca.if_else(valid > 0.5, 1.0, 0.0) - g["tone_valid"])
