@@ -82,12 +82,18 @@ def chirp_phi(amplitude: float, phi0: float, phi1: float, phi2: float, duration:
                   {"phi0": phi0, "phi1": phi1, "phi2": phi2})
 
 
+def chirp_coefficients(f_start: float, f_end: float, duration: float,
+                       phase: float = 0.0) -> tuple[float, float, float]:
+    """(phi0, phi1, phi2) of Eq. (14) for a linear chirp from f_start to f_end (Hz) in
+    `duration` s."""
+    return phase, 2 * math.pi * f_start, math.pi * (f_end - f_start) / duration
+
+
 def chirp(amplitude: float, f_start: float, f_end: float, duration: float, fs: float,
           phase: float = 0.0) -> Signal:
     """Linear chirp from f_start to f_end (Hz) in `duration` s (Fig. 9: 1.5 mm, 0.5 -> 10 Hz, 200 s)."""
-    phi1 = 2 * math.pi * f_start
-    phi2 = math.pi * (f_end - f_start) / duration
-    return chirp_phi(amplitude, phase, phi1, phi2, duration, fs)
+    phi0, phi1, phi2 = chirp_coefficients(f_start, f_end, duration, phase)
+    return chirp_phi(amplitude, phi0, phi1, phi2, duration, fs)
 
 
 # ------------------------------------------------------------------------ the paper's cases

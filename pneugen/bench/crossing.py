@@ -40,6 +40,7 @@ import numpy as np
 from ..errors import ModelFileError, PneugenError
 from ..model import numeric as N
 from ..model.rigfile import Rig, load_rig
+from ..signals import chirp_coefficients
 from ..sim.excitation import build_excitation
 from ..sim.loop import run_fixed
 from ..sim.run import damping_for_ratio, run_scenario, with_damping
@@ -109,7 +110,7 @@ def _with_moves(cr: Crossing, moves: np.ndarray) -> Crossing:
 def _step_functions(configs, e) -> list[ca.Function]:
     """Per configuration: one trapezoidal step (x, t, h) -> x_next with the chirp's y, ydot."""
     x, t, h = ca.MX.sym("x", 4), ca.MX.sym("t"), ca.MX.sym("h")
-    p0, p1, p2 = e.phase, 2 * math.pi * e.f_start, math.pi * (e.f_end - e.f_start) / e.duration
+    p0, p1, p2 = chirp_coefficients(e.f_start, e.f_end, e.duration, e.phase)
 
     def u(tt):
         ph = p0 + p1 * tt + p2 * tt * tt
