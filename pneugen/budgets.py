@@ -40,7 +40,8 @@ FIRMWARE = {
 # 13: the base-motion observer's update and covariance propagation next to the transient law's
 # own filter; see docs/firmware.md): a change that grows the firmware beyond these fails the tests
 FIRMWARE_CEILING = {
-    "instructions_per_step_transient": {"harmonic": 7400, "chirp": 8050},
+    "instructions_per_step_transient": {"harmonic": 7500, "chirp": 8150},
+    "flash_bytes": 32 * 1024 + 512,
 }  # the cross-check (a second windowed estimator on the LVDT, `[estimator] lvdt_check`) added
 # ~1,400 / 1,770 instructions (harmonic / chirp) to 5,087 / 5,374, the stroke guard and the way
 # back from a brake ~90 to 6,665 / 7,312, the nonlinear prediction (`[estimator]
@@ -50,7 +51,10 @@ FIRMWARE_CEILING = {
 # moves faster than a window ~45 to 7,128 / 7,786, the cross-check's start-up hold (power-on a
 # move for the check, y_hat's mean square; `control.lvdt_check`) ~100 to 7,228 / 7,884, the
 # broadband fallback (`[controller] broadband_level`: two low-passes, a compare, the safe pipe
-# as target) ~75 to 7,316 / 7,963
+# as target) ~75 to 7,316 / 7,963, the timed move to the target (`[controller] move_timing`:
+# the move's J kept a sample, a wait counter, three compares) ~105 to 7,419 / 8,061 and the
+# board image 32,660 -> 33,128 B: over the firmware issue's 32 KiB (the STM32F405 has 1 MiB),
+# for the chirp peaks (docs/laws.md, "The move to the target at its minimum in time")
 
 
 # issue 13, item 3: the step on the Cortex-M4F (estimator, board front end and law, all it calls):
@@ -61,12 +65,13 @@ STEP = {"instructions_per_sample": 3000, "code_bytes": 16 * 1024}
 # regression ceilings where STEP is not met (the model file: both observers with their
 # covariance propagated, `observer_gain = "propagated"`: the steady gains cost closed-loop
 # targets, docs/laws.md "Observers"; docs/firmware.md: the cost per piece and per variant)
-STEP_CEILING = {"instructions_per_sample": {"harmonic": 7400, "chirp": 8050},
-                "code_bytes": {"harmonic": 26 * 1024 + 768, "chirp": 28 * 1024 + 512}}
+STEP_CEILING = {"instructions_per_sample": {"harmonic": 7500, "chirp": 8150},
+                "code_bytes": {"harmonic": 27 * 1024, "chirp": 29 * 1024}}
 # (the start-up hold of the LVDT cross-check: 26,266 -> 26,682 B harmonic, 28,230 -> 28,646 B
 # chirp; the clipped innovation of its low-pass, `lvdt_check_clip`: 26,766 and 28,730 B; the
 # broadband fallback, `broadband_level`: 26,978 and 28,942 B, seven more values alive in the
-# law's step, +390 B of spills)
+# law's step, +390 B of spills; the timed move to the target, `move_timing`: 27,438 and
+# 29,402 B)
 
 
 def step_limits(kind: str) -> dict:

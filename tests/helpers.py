@@ -22,6 +22,18 @@ MODEL = ROOT / "models" / "nieto2011.toml"
 PHYSICAL = ROOT / "models" / "nieto2011_physical.toml"
 
 
+CHIRP = """name = "{name}"
+[excitation]
+kind = "chirp"
+noise_variance = 5.0e-9
+seed = {seed}
+amplitude = {amplitude}
+f_start = {f_start}
+f_end = {f_end}
+duration = {duration}
+"""  # a chirp scenario file (measured on the response, the default)
+
+
 def calibrate_truth(values: dict, T: float = 30.0):
     """The physical model file fitted (the default keys) on a T s record (six switches, seed 1)
     of the calibration benchmark's truth with `values` also set: (the fit, the replay of a

@@ -9,17 +9,11 @@ from pneugen.bench import crossing as X
 from pneugen.model.rigfile import load_rig
 from pneugen.toolchain import SCENARIOS
 
+from .helpers import CHIRP
+
 # a short down-chirp through f_tr (2.63 Hz) at the paper's 1.2 mm
-SHORT = """name = "crossing_short"
-[excitation]
-kind = "chirp"
-noise_variance = 5.0e-9
-seed = 6
-amplitude = 1.2e-3
-f_start = 3.4
-f_end = 2.0
-duration = 30.0
-"""
+SHORT = CHIRP.format(name="crossing_short", seed=6, amplitude=1.2e-3, f_start=3.4, f_end=2.0,
+                     duration=30.0)
 
 
 @pytest.mark.slow

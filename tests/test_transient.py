@@ -22,7 +22,7 @@ from pneugen.identify.mass import startup_rig
 from pneugen.sim.run import damping_for_ratio, expand_modes, run_scenario, with_damping
 from pneugen.sim.scenario import load_scenario
 
-from .helpers import MODEL, ROOT, assert_one_line_error, run_cli
+from .helpers import CHIRP, MODEL, ROOT, assert_one_line_error, run_cli
 
 
 
@@ -218,8 +218,12 @@ def test_no_brake_storm_on_a_first_estimate_the_phasor_contradicts(tmp_path):
                                        ("broadband_level", "nan"), ("broadband_release", "inf"),
                                        ("broadband_release", '"x"'), ("broadband_time", 0.0),
                                        ("broadband_time", 1000.0), ("broadband_time", "nan"),
-                                       ("broadband_release", 0.5)])
-def test_the_phasor_check_and_broadband_keys_are_range_checked(tmp_path, key, value):
+                                       ("broadband_release", 0.5),
+                                       ("move_timing", -0.1), ("move_timing", 100.0),
+                                       ("move_timing", "nan"), ("move_timing", '"1"'),
+                                       ("move_timing_band", -0.01), ("move_timing_band", 2.0),
+                                       ("move_timing_band", "inf")])
+def test_the_law_keys_are_range_checked(tmp_path, key, value):
     text = MODEL.read_text().replace("[controller]", f"[controller]\n{key} = {value}", 1)
     with pytest.raises(ModelFileError, match=key):
         parse_rig(text, MODEL)
@@ -299,6 +303,66 @@ def test_the_broadband_flag_follows_the_larger_share_with_hysteresis(rig):
     off = TransientLaw(rig, dataclasses.replace(rig.file.controller, broadband_level=0.0), 1000.0)
     (tn, tv), b, t2 = off._broadband(g, h > 0.5, v, tgt)
     assert str(b) == "b" and str(t2) == "tgt"
+
+
+def _switch_on_a_new_target(rig, timing: float, f_rel: float):
+    """(the sample of the move to the wide pipe, the law's states): the linear plant at
+    f_rel f_tr, the estimate invalid for 2 s (the narrow pipe held, the observer converged on
+    it), then valid and right: the target changes to the wide pipe at sample 2000."""
+    law = TransientLaw(rig, dataclasses.replace(rig.file.controller, move_timing=timing))
+    f_tr = math.sqrt(N.value(rig, "omega_tr_sq")) / (2 * math.pi)
+    S, cfg = _simulate(rig, law, law.step_function(), 2500, f=f_rel * f_tr, amp=1.5e-3,
+                       valid=lambda k: float(k >= 2000))
+    L = law.layout.index
+    assert np.all(cfg[:2000] == 0) and S[2000, L("paper_pipe")] == 1
+    return 2000 + int(np.argmax(cfg[2000:] == 1)), S, L, law
+
+
+def test_the_move_to_a_new_target_waits_for_the_least_free_energy(rig):
+    """`move_timing`: near f_tr the switch waits while the free energy it would leave (J of
+    the target, the law's state `j_move`) still falls from one sample to the next, at most half
+    a period, and is made where it stopped falling. Without it (0) the law moves at the first
+    sample it wants the target (k0: the away rule keeps the narrow pipe while it removes free
+    energy, 49 samples here); with it the same states up to k0, then one unbroken wait while J
+    falls (25 samples, J 952 -> 873 mm^2 s when written). Outside `move_timing_band` the move
+    does not wait."""
+    k0, S0, L, law = _switch_on_a_new_target(rig, 0.0, 1.06)
+    k, S, L, law = _switch_on_a_new_target(rig, 1.0, 1.06)
+    J, waited = S[:, L("j_move")], S[:, L("waited")]
+    half = 1.0 / (2 * 1.06 * law.d.omega_tr / (2 * math.pi) * law.d.dt)  # samples
+    assert np.array_equal(S0[:k0, :L("j_move")], S[:k0, :L("j_move")])  # the same law before
+    assert k0 + 2 <= k <= k0 + half + 1, (k0, k)
+    assert np.array_equal(waited[k0:k], np.arange(1, k - k0 + 1))  # one wait, unbroken
+    assert np.all(np.diff(J[k0 - 1:k]) < 0)  # the move's J fell throughout it
+    assert J[k] >= J[k - 1] or waited[k - 1] >= half - 1  # ... and the move where it stopped
+    assert J[k] < 0.95 * J[k0], (J[k], J[k0])
+    assert waited[k] == 0
+    k_far, *_ = _switch_on_a_new_target(rig, 0.0, 1.3)
+    k_far_t, *_ = _switch_on_a_new_target(rig, 1.0, 1.3)
+    assert k_far_t == k_far
+
+
+UP_CHIRP = CHIRP.format(name="up_through_f_tr", seed=3, amplitude=1.5e-3, f_start=2.2,
+                        f_end=3.2, duration=30.0)
+
+
+def test_the_timed_switch_lowers_the_crossing_peak(tmp_path):
+    """A 30 s up-chirp through f_tr at 5 % damping, the oracle (the law on the true frequency:
+    the timing alone, without the estimate's scatter): its peak x C_r,opt's 1.48 without
+    `move_timing` and 1.26 with it when written (docs/laws.md, "The move to the target at its
+    minimum in time")."""
+    path = tmp_path / "up.toml"
+    path.write_text(UP_CHIRP)
+    sc = load_scenario(path)
+    base = load_rig(MODEL)
+    peaks = []
+    for timing in (0.0, 1.0):
+        rig = _with_controller(base, move_timing=timing)
+        run = run_scenario(rig, sc, ("passive:optimal", "oracle:transient"),
+                           damping=damping_for_ratio(rig, 0.05), progress=False)
+        pk = {m: float(np.abs(r.x[r.t >= 1.0]).max()) for m, r in run.results.items()}
+        peaks.append(pk["oracle:transient"] / pk["passive:optimal"])
+    assert peaks[1] < 0.92 * peaks[0], peaks
 
 
 def test_missing_pressure_falls_back_to_the_paper_law_and_recovers(rig, law, step):

@@ -118,6 +118,18 @@ class ControllerConfig:
     broadband_time: float = param("s", in_range(0.01, 100.0), default=2.0,
                                   doc="transient law: time constant of the low-passes of the "
                                       "two shares (`broadband_level`)")
+    move_timing: float = param("s", in_range(0.0, 10.0), default=1.0,
+                               doc="transient law: for this long after a change of the target, "
+                                   "while the estimate is within `move_timing_band` of f_tr, a "
+                                   "move to the target waits while the free energy it would "
+                                   "leave still falls from one sample to the next (each wait at "
+                                   "most half a period of the excitation): the switch at the "
+                                   "phase that leaves the least, and a brake's end where "
+                                   "returning leaves the least; 0: off")
+    move_timing_band: float = param("", in_range(0.0, 1.0), default=0.1,
+                                    doc="transient law: the moves to the target are timed "
+                                        "(`move_timing`) while the estimate is within this "
+                                        "(relative) of f_tr, where both pipes transmit alike")
     stroke_guard: float = param("m", in_range(0.0, 1.0), default=0.015,
                                 doc="transient law: an LVDT reading farther than this from the "
                                     "start-up reading, off the safe pipe, moves to the safe pipe "

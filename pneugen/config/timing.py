@@ -29,6 +29,7 @@ class Timing:
     estimate_settle: int  # transient law: no move away from the target after an estimate step
     switch_brake: int  # transient law: after a target change, brakes do not wait that long
     guard_hold: int  # transient law: the stroke guard holds the safe pipe that long
+    move_timing: int  # transient law: after a target change, moves to it are timed that long
     startup: int  # firmware: readings summed at power-on (>= 1)
     fw_recover: int  # firmware: clean samples with safe valves after a fault (>= 1)
 
@@ -43,6 +44,7 @@ class Timing:
                    max(delay, samples(c.min_gap, fs), 1), samples(c.observer_recover_time, fs),
                    math.floor(c.min_dwell * fs + 0.5), samples(c.estimate_settle, fs),
                    samples(c.switch_brake_time, fs), samples(c.stroke_guard_hold, fs),
+                   samples(c.move_timing, fs),
                    max(1, samples(fw.startup_time, fs)),
                    max(1, samples(fw.recover_time, fs)))
 

@@ -230,6 +230,8 @@ class TransientDesign:
     schedule: "LawSchedule | None" = None  # `[controller] line_model = "describing"`
     phasor_alpha: float = 1.0  # low-pass coefficient per sample of the phasor check
     broadband_alpha: float = 1.0  # low-pass coefficient per sample of the tone share
+    timing: int = 0  # samples after a change of the target during which moves to it are timed
+    omega_tr: float = 0.0  # rad/s (the design rig's)
 
 
 def _matrices(rig: Rig, C_r: float, dt: float, delay: int, horizon: int, omega_ref: float,
@@ -357,7 +359,8 @@ def design(rig: Rig, cfg: ControllerConfig | None = None, sample_rate: float = 1
         token_rate=cfg.max_switch_rate * dt, burst=cfg.switch_burst,
         x_limit=sens.lvdt_range, p_limit=sens.pressure_range,
         phasor_alpha=min(1.0, dt / cfg.phasor_check_time),
-        broadband_alpha=min(1.0, dt / cfg.broadband_time))
+        broadband_alpha=min(1.0, dt / cfg.broadband_time),
+        timing=tm.move_timing, omega_tr=omega_ref)
 
 
 # ------------------------------------------------------------------------------- state layout
@@ -366,7 +369,8 @@ OBSERVERS = ("propagated", "steady", "shared")
 
 # the law's named scalars, after its observer's state (and dpa)
 SCALARS = ("paper_pipe", "paper_since", "cmd", "prev", "since", "tokens", "nis", "healthy_for",
-           "f_last", "quiet", "guard", "away", "slip", "tone", "tone_valid", "broadband")
+           "f_last", "quiet", "guard", "away", "slip", "tone", "tone_valid", "broadband",
+           "j_move", "waited")
 
 
 @dataclass(frozen=True)
@@ -624,7 +628,7 @@ class TransientLaw:
         safe = float(self.paper.safe)
         st += self.paper.initial_state()
         st += [safe, safe, 1e9, float(self.d.burst), 0.0, float(self.d.recover), 0.0, 1e9, 1e9,
-               0.0, 0.0, 1.0, 1.0, 0.0]
+               0.0, 0.0, 1.0, 1.0, 0.0, 1e9, 0.0]
         return st
 
     # ------------------------------------------------------------------------------- the step
@@ -669,8 +673,9 @@ class TransientLaw:
             J_noise = _sel(target, [_sel(shared.last, list(row)) for row in self.noise_table])
         elif self.observer == "steady":
             J_noise = _sel(target, noise)
-        want, J_stay = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
-                                  J_noise)
+        want, J_stay, J = self._want(zu, Pu, Pis, c1, s1, g["cmd"], target, healthy, omega,
+                                     J_noise)
+        want, timing = self._timed(g, pst[1], want, g["cmd"], target, J, omega)
         slip, contradicted = self._phasor(g, z, zu, omega, target, Pis)
         want, f_last, quiet = self._after_step(g, f_hat, want, target, contradicted)
         want = ca.if_else(broadband, target, want)
@@ -690,7 +695,7 @@ class TransientLaw:
                                         self.d.schedule.alpha))
             self.m = self.d
         state_next = ca.vertcat(*obs_next, *pst, *track, nis_f, healthy_for, f_last, quiet,
-                                guard, away, slip, *tone, broadband)
+                                guard, away, slip, *tone, broadband, *timing)
         return state_next, command, ca.vertcat(ca.if_else(healthy, 1.0, 0.0), nis_f, J_stay)
 
     def _broadband(self, g, healthy, valid, target):
@@ -865,8 +870,9 @@ class TransientLaw:
         return P_t[0, 0] * s * s
 
     def _want(self, zu, Pu, Pis, c1, s1, cmd, target, healthy, omega, J_noise=None):
-        """The configuration the law wants: the predicted free energy J of every configuration
-        a horizon after a command would act; a move must gain `band` and the noise floor.
+        """(the configuration the law wants, J_stay, [J per configuration]): the predicted free
+        energy J of every configuration a horizon after a command would act; a move must gain
+        `band` and the noise floor.
         J_noise: the free energy of the observer's state error (default trace(P_t Cov(xi))
         from Pu)."""
         d = self.d
@@ -911,7 +917,32 @@ class TransientLaw:
         want_t = ca.if_else(small, target,
                             ca.if_else(ca.logic_and(gain > self.cfg.band * J_stay, gain > floor),
                                        best, stay))
-        return ca.if_else(healthy, want_t, target), J_stay
+        return ca.if_else(healthy, want_t, target), J_stay, J
+
+    def _timed(self, g, since, want, cmd, target, J, omega):
+        """(want, [J of the move to the target, samples waited] next): the move to the target at
+        its minimum in time. For `move_timing` after a change of the target, while the estimate
+        is within `move_timing_band` of f_tr, a move to the target waits while the free energy
+        it would leave (J of the target, a horizon after it would act) still falls from one
+        sample to the next, each wait at most half a period of the excitation (a move's J is
+        periodic in the phasor's phase with half its period). That is the switch at the phase
+        of the cycle that leaves the least free energy, and a brake's end where returning
+        leaves the least. Near f_tr both pipes transmit alike, so a wait costs little forced
+        response on the wrong pipe; far from it the switch does not wait. (The sample of the
+        change compares with the old target's J: it waits.) Measured: docs/laws.md, "The move
+        to the target at its minimum in time"."""
+        J_move = _sel(target, J)
+        d = self.d
+        if d.timing <= 0:
+            return want, [J_move, g["waited"]]
+        # since: samples since the target changed, this sample's (1 at the change)
+        falling = ca.logic_or(J_move < g["j_move"], since < 1.5)
+        near = ca.fabs(omega - d.omega_tr) < self.cfg.move_timing_band * d.omega_tr
+        short = g["waited"] * omega < math.pi / d.dt
+        wait = ca.logic_and(ca.logic_and(ca.logic_and(want == target, cmd != target),
+                                         ca.logic_and(since <= d.timing, falling)),
+                            ca.logic_and(near, short))
+        return ca.if_else(wait, cmd, want), [J_move, ca.if_else(wait, g["waited"] + 1.0, 0.0)]
 
     def _phasor(self, g, z, zu, omega, target, Pis):
         """(the low-passed turn of the phasor's update, the estimate contradicted): the law's
