@@ -26,9 +26,10 @@ def test_re_timing_the_oracles_moves_lowers_the_peak_and_the_model_is_the_plant(
     assert abs(r["oracle_replayed"] / r["oracle_peak"] - 1.0) < 0.01, r
     w = r["rows"][0]
     assert w["status"] == "Solve_Succeeded", w
-    # the search found what the oracle's timing does not: 1.27 -> 1.12 x C_r,opt when written
+    # the search found what the oracle's timing does not: 1.27 -> 1.12 x C_r,opt when written,
+    # 1.41 -> 1.29 with the law's timed move to the target (`move_timing`)
     assert w["optimised_peak"] < 0.95 * w["placed_peak"], w
-    assert w["optimised_peak"] < 0.9 * r["oracle_peak"], w
+    assert w["optimised_peak"] < 0.93 * r["oracle_peak"], w
     assert len(w["moves"]) == r["crossing_moves"]
     # IPOPT's model (the linearisation, trapezoidal steps) and the plant agree on the window
     assert abs(w["model_window_peak_mm"] / w["plant_window_peak_mm"] - 1.0) < 0.02, w

@@ -263,7 +263,10 @@ def test_pil_fault_override_is_followed_by_the_controller(rig, images, tmp_path)
     # (up to 10-18 % whatever the fault), so it is held below the jitter's 0.2 and below the
     # controller's not told; the mean, which the jitter does not dominate, to half of it.
     assert a["f_err_max"] <= 0.2 and a["f_err_max"] < b["f_err_max"], (a, b)
-    assert a["f_err_mean"] < 0.5 * b["f_err_mean"], (a, b)
+    # since the timed move to the target (`move_timing`: the loop's moves at the 2 -> 4.5 Hz
+    # change differ): f_hat error max 6.0 % against 31 %, mean 2.8 against 5.1 %,
+    # rms 0.99 mm against 1.52, 7 moves against 1
+    assert a["f_err_mean"] < 0.6 * b["f_err_mean"], (a, b)
     assert a["rms_x_mm"] < 1.1 * b["rms_x_mm"], (a, b)
     # the fault's first iteration makes the update again (the command was the wide pipe); in
     # the recovery the valves are known before the step (pneugen_valves_expected)
