@@ -315,6 +315,7 @@ def _switch_on_a_new_target(rig, timing: float, f_rel: float):
                        valid=lambda k: float(k >= 2000))
     L = law.layout.index
     assert np.all(cfg[:2000] == 0) and S[2000, L("paper_pipe")] == 1
+    assert np.any(cfg[2000:] == 1)  # the move is made within the run
     return 2000 + int(np.argmax(cfg[2000:] == 1)), S, L, law
 
 
@@ -337,9 +338,14 @@ def test_the_move_to_a_new_target_waits_for_the_least_free_energy(rig):
     assert J[k] >= J[k - 1] or waited[k - 1] >= half - 1  # ... and the move where it stopped
     assert J[k] < 0.95 * J[k0], (J[k], J[k0])
     assert waited[k] == 0
+    # at 1.3 f_tr the move's J still falls where the law moves (the band alone holds the wait
+    # back: with a band of 0.4 the move waits, 36 -> 62 samples after the change when written)
     k_far, *_ = _switch_on_a_new_target(rig, 0.0, 1.3)
-    k_far_t, *_ = _switch_on_a_new_target(rig, 1.0, 1.3)
+    k_far_t, S_far, _, _ = _switch_on_a_new_target(rig, 1.0, 1.3)
     assert k_far_t == k_far
+    assert S_far[k_far, L("j_move")] < S_far[k_far - 1, L("j_move")]
+    k_wide, *_ = _switch_on_a_new_target(_with_controller(rig, move_timing_band=0.4), 1.0, 1.3)
+    assert k_wide > k_far + 1, (k_wide, k_far)
 
 
 UP_CHIRP = CHIRP.format(name="up_through_f_tr", seed=3, amplitude=1.5e-3, f_start=2.2,
